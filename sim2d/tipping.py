@@ -22,15 +22,16 @@ bit-identical arrays.
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
 
 from sim2d.arm_advance import advance
+from sim2d.arm_native import RowBuffer, native_arm
 from sim2d.arm_plant import (
     CONTACT_ENTITIES,
     ArmModel,
@@ -166,15 +167,12 @@ def signal_names() -> list[str]:
 
 
 class _Recorder:
-    """One tuple of floats per step (:meth:`ArmPlant.state_row`), made columns at the end.
+    """The rows (:meth:`ArmPlant.state_row`, or written by the C loop) in a
+    :class:`sim2d.arm_native.RowBuffer`, made columns at the end."""
 
-    Appending a tuple and converting once costs less than writing rows into
-    preallocated numpy columns (docs/sim2d-performance.md).
-    """
-
-    def __init__(self, plant: ArmPlant) -> None:
+    def __init__(self, plant: ArmPlant, capacity: int = 1024) -> None:
         self.plant = plant
-        self.rows: list[tuple[float, ...]] = []
+        self.rows = RowBuffer(capacity)
         self.torque_k: list[int] = []
         self.torque: list[tuple[float, float]] = []
 
@@ -188,11 +186,9 @@ class _Recorder:
         self.torque.append(tau)
 
     def trajectory(self, dt: float, mus: dict[str, float], events: tuple[Event, ...]) -> Trajectory:
-        n = len(self.rows)
+        data = self.rows.array()
+        n = len(data)
         t = np.arange(n, dtype=np.float64) * dt
-        width = len(self.rows[0])
-        flat = itertools.chain.from_iterable(self.rows)
-        data = np.fromiter(flat, dtype=np.float64, count=n * width).reshape(n, width)
         signals = {name: data[:, i] for i, name in enumerate(signal_names())}
         for c in CONTACT_ENTITIES:
             signals[f"{c}.mu"] = np.full(n, mus[c])
@@ -322,7 +318,7 @@ def simulate(
         arm=arm,
     )
     every = sens.every(cfg.dt)
-    rec = _Recorder(plant)
+    rec = _Recorder(plant, capacity=min(math.ceil(limit / cfg.dt) + 2, 1 << 15))
     sensor = _Sensor(plant, sens, np.random.default_rng(int(seed)))
     wall0 = time.perf_counter()
     if schedule is None:
@@ -358,7 +354,7 @@ def simulate(
     )
 
 
-def _fell(row: tuple[float, ...]) -> bool:
+def _fell(row: Sequence[float]) -> bool:
     """Whether the object (recorded ``row``) left the world: not finite or far below the table."""
     x, y = row[0], row[1]
     return not (math.isfinite(x) and math.isfinite(y)) or y < -FELL_OFF_M
@@ -397,11 +393,15 @@ def _closed_loop(
     rates = _rates(command)
     hold_end = n_max + 1  # the step at which the hold after the machine is done ends
     rows = rec.rows
+    native = native_arm(plant)
     k = 0
     while k < n_max:
         # the steps until the next reading (or the end) at constant rates, in one loop
         n = min(every - k % every, n_max - k, hold_end - k)
-        k += advance(plant, rates, n, rows, fell_below=-FELL_OFF_M)
+        if native is None:
+            k += advance(plant, rates, n, rows.rows, fell_below=-FELL_OFF_M)
+        else:
+            k += native.advance(rates, n, rows, fell_below=-FELL_OFF_M)
         if k % every == 0:
             sample, tau = sensor.read(k * dt)
             rec.sensed(k, tau)
@@ -411,7 +411,7 @@ def _closed_loop(
                 hold_end = k + 1
                 while (hold_end - k) * dt < hold:  # the first step with (k' − k)·dt ≥ hold
                     hold_end += 1
-        if k >= hold_end or _fell(rows[-1]):
+        if k >= hold_end or _fell(rows.last()):
             break
     return machine.events, machine.state
 
@@ -433,10 +433,25 @@ def _open_loop(
     n = math.ceil(min(end + hold, limit) / dt - 1e-9)
     tt = np.arange(n + 1, dtype=np.float64) * dt
     # the motor targets at every step (np.interp is elementwise: as step by step)
-    targets = [np.interp(tt, schedule.t, schedule.theta[:, j]).tolist() for j in (0, 1)]
+    goal = [np.interp(tt, schedule.t, schedule.theta[:, j]) for j in (0, 1)]
     off1, off2 = (float(v) for v in plant.theta - schedule.theta[0])
     rec.record()
     rec.sensed(0, sensor.read(0.0)[1])
+    native = native_arm(plant)
+    if native is not None:  # the steps up to each reading in C, towards the same targets
+        rows, k = rec.rows, 0
+        while k < n:
+            m = min(every - k % every, n - k)
+            part = (goal[0][k + 1 : k + 1 + m], goal[1][k + 1 : k + 1 + m])
+            k += native.advance(
+                (0.0, 0.0), m, rows, fell_below=-FELL_OFF_M, targets=part, offsets=(off1, off2)
+            )
+            if k % every == 0:
+                rec.sensed(k, sensor.read(k * dt)[1])
+            if _fell(rows.last()):
+                break
+        return schedule.events, "schedule"
+    targets = [g.tolist() for g in goal]
     for k in range(1, n + 1):
         c1, c2 = plant._command
         plant.step(((targets[0][k] + off1 - c1) / dt, (targets[1][k] + off2 - c2) / dt))

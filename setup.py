@@ -1,0 +1,23 @@
+"""Build of the one C extension, ``sim2d._armstep`` (everything else is in pyproject.toml).
+
+The extension is optional: without a C compiler the package installs without it
+and the tipping twin steps in Python (same results, slower; sim2d.arm_native).
+"""
+
+import sys
+
+from setuptools import Extension, setup
+
+# no fused multiply-add: every product and sum must round as Python's do
+FLAGS = [] if sys.platform == "win32" else ["-O2", "-ffp-contract=off", "-fno-fast-math"]
+
+setup(
+    ext_modules=[
+        Extension(
+            "sim2d._armstep",
+            sources=["sim2d/_armstep.c"],
+            extra_compile_args=FLAGS,
+            optional=True,
+        )
+    ]
+)
