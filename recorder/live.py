@@ -14,6 +14,10 @@ an event on ``/recorder/events`` (``recording → failed``, ``recording →
 stalled``, ``stalled → recording`` with the gap) and a ``foxglove.Log`` line.
 A write error is logged (logger ``recorder``) and counted, and recording goes
 on with what can be written; ``strict=True`` (tests) makes :meth:`stop` raise.
+
+The producer side (per-stream state, the non-blocking push, the pulling
+thread) is in :mod:`recorder.live_streams`; this module holds the recorder and
+its writer thread.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from collections.abc import Callable, Iterable, Mapping
 from typing import IO, Any
 
 from recorder.clock import DeviceClockFit, HostClock
+from recorder.live_streams import StreamState, make_push, pull
 from recorder.samples import RecorderError as RecorderError
 from recorder.samples import RecordingSummary as RecordingSummary
 from recorder.samples import Sample as Sample
@@ -41,40 +46,6 @@ log = logging.getLogger("recorder")
 DEFAULT_FLUSH_S = 0.25
 DEFAULT_QUEUE = 8192
 DEFAULT_STALL_S = 0.5
-
-
-class _Stream:
-    """Per-stream state. Producers touch only ``queue`` and ``dropped`` (cheap); the
-    writer thread owns the other counters."""
-
-    def __init__(
-        self,
-        name: str,
-        samples: Iterable[Sample] | None,
-        *,
-        capacity: int,
-        stall_ns: int,
-        device: str,
-    ) -> None:
-        self.name = name
-        self.samples = samples
-        # items are (time.monotonic_ns() at receive, sample)
-        self.queue: deque[tuple[int, Sample]] = deque()
-        self.capacity = capacity
-        self.stall_ns = stall_ns
-        self.device = device
-        self.dropped = 0
-        self.written = 0
-        self.errors = 0
-        self.gaps = 0
-        self.last_seen_mono = 0  # receive time of the newest drained sample
-        self.state = "waiting"
-        self.stalled = False
-        self.thread: threading.Thread | None = None
-
-    @property
-    def received(self) -> int:
-        return self.written + self.errors + self.dropped + len(self.queue)
 
 
 class LiveRecorder:
@@ -125,7 +96,7 @@ class LiveRecorder:
             },
         )
         self.path = None if self._writer.path is None else str(self._writer.path)
-        self._streams: dict[str, _Stream] = {}
+        self._streams: dict[str, StreamState] = {}
         self._control: deque[tuple[str, Any]] = deque()
         self._fits: dict[str, DeviceClockFit] = {}
         self._channels: dict[str, int] = {}
@@ -161,7 +132,7 @@ class LiveRecorder:
             raise TrialFileError("add streams before start()")
         if not name or name in self._streams:
             raise TrialFileError(f"stream names must be unique and non-empty, got {name!r}")
-        st = _Stream(
+        st = StreamState(
             name,
             samples,
             capacity=queue_capacity or self._queue_capacity,
@@ -169,19 +140,7 @@ class LiveRecorder:
             device=device or name,
         )
         self._streams[name] = st
-        mono = time.monotonic_ns
-        q = st.queue
-        append = q.append
-        cap = st.capacity
-
-        def push(sample: Sample) -> bool:
-            if len(q) < cap:
-                append((mono(), sample))
-                return True
-            st.dropped += 1
-            return False
-
-        return push
+        return make_push(st)
 
     # -- running -------------------------------------------------------------------------
 
@@ -201,31 +160,16 @@ class LiveRecorder:
         for st in self._streams.values():
             if st.samples is not None:
                 st.thread = threading.Thread(
-                    target=self._pull, args=(st,), name=f"recorder-{st.name}", daemon=True
+                    target=pull,
+                    args=(st, self._stop_flag, self._stream_failed),
+                    name=f"recorder-{st.name}",
+                    daemon=True,
                 )
                 st.thread.start()
 
-    def _pull(self, st: _Stream) -> None:
-        mono = time.monotonic_ns
-        q = st.queue
-        append = q.append
-        cap = st.capacity
-        stopping = self._stop_flag
-        assert st.samples is not None
-        try:
-            for sample in st.samples:
-                if len(q) < cap:
-                    append((mono(), sample))
-                else:
-                    st.dropped += 1
-                if stopping:
-                    break
-        except Exception as exc:  # a failing stream must not stop the others
-            st.state = "failed"
-            self._control.append(("failed", (st, self.clock.now_ns(), exc)))
-            return
-        if st.state == "running":
-            st.state = "finished"
+    def _stream_failed(self, st: StreamState, exc: Exception) -> None:
+        """A pulled stream raised (on its thread): the writer records the failure."""
+        self._control.append(("failed", (st, self.clock.now_ns(), exc)))
 
     def log(self, text: str, *, level: str = "info") -> None:
         """A ``foxglove.Log`` line in the file (thread-safe, non-blocking)."""
@@ -302,7 +246,7 @@ class LiveRecorder:
     def _trial_s(self, ns: int) -> float:
         return (ns - self.t0_ns) / 1e9
 
-    def _error(self, what: str, exc: BaseException, st: _Stream | None = None) -> None:
+    def _error(self, what: str, exc: BaseException, st: StreamState | None = None) -> None:
         self._errors += 1
         if st is not None:
             st.errors += 1
@@ -384,7 +328,7 @@ class LiveRecorder:
             cid = self._channels[sample.topic] = self._writer.channel(sample.topic, sample.schema)
         return cid
 
-    def _encode(self, st: _Stream, log_ns: int, sample: Sample) -> tuple[bytes, int]:
+    def _encode(self, st: StreamState, log_ns: int, sample: Sample) -> tuple[bytes, int]:
         """Slow path: (payload bytes, publish time) of a non-bytes or device-timed sample."""
         publish = log_ns
         if sample.device_time_ns is not None:

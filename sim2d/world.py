@@ -11,7 +11,9 @@ What this layer adds to bare pymunk, and the traps it handles (FIELD-NOTES):
 * Contact readout without Python collision callbacks (``readout="batched"``,
   the default): after every substep one ``pymunk.batch`` query copies the
   active arbiters (:mod:`sim2d.world_log`). ``readout="callbacks"`` keeps the
-  original wildcard ``pre_solve``/``post_solve`` readout as the reference.
+  original wildcard ``pre_solve``/``post_solve`` readout as the reference
+  (:mod:`sim2d.world_contacts`, which also holds :class:`ContactReading` and
+  the conversion of the per-pair sums into readings).
 * ``collision_slop`` of 0.1 is enormous at metre scale: default 1e-4 m.
 * Contact forces are ``arbiter.total_impulse / dt`` (summed over ≤ 2 points of
   one shape pair), averaged over the substeps of one :meth:`World.step`; each
@@ -36,6 +38,8 @@ import numpy as np
 import pymunk
 from numpy.typing import ArrayLike
 
+from sim2d.world_contacts import ContactReading as ContactReading
+from sim2d.world_contacts import net_force, post_solve, readings
 from sim2d.world_friction import FrictionPlan, plan_friction, touching_pairs
 from sim2d.world_log import IS, ArbiterLog, History, SidePart, side_parts, step_pairs
 from sim2d.world_native import follow
@@ -70,21 +74,6 @@ class SimConfig:
             raise SimError("substeps and iterations must be >= 1")
         if not (self.collision_slop >= 0 and self.default_mu >= 0):
             raise SimError("collision_slop and default_mu must be >= 0")
-
-
-@dataclass(frozen=True)
-class ContactReading:
-    """Contact between two named parts during the last step (force on ``a`` by ``b``).
-
-    ``point`` (2,) the mean contact point (world), ``normal`` (2,) the unit normal
-    pointing from ``b`` into ``a``, ``force`` (2,) the force on ``a`` (N).
-    """
-
-    a: str
-    b: str
-    point: FloatArray
-    normal: FloatArray
-    force: FloatArray
 
 
 def _body(shape: pymunk.Shape) -> pymunk.Body:
@@ -291,31 +280,8 @@ class World:
         sa, sb = arb.shapes
         arb.friction = self._pair_mu(self._label[sa], self._label[sb])
 
-    def _post_solve(self, arb: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        sa, sb = arb.shapes
-        key = (self._label[sa], self._label[sb])
-        acc = self._acc.get(key)
-        if acc is None:
-            acc = self._acc[key] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0]
-        imp = arb.total_impulse
-        acc[0] += imp.x
-        acc[1] += imp.y
-        # Contact geometry is read once per step (last substep, or the first
-        # substep the pair touches): it is the costly part of the callback.
-        if self._last_substep or acc[6] == 0:
-            cps = arb.contact_point_set
-            pts = cps.points
-            n = len(pts)
-            if n:
-                px = sum(p.point_a.x + p.point_b.x for p in pts) / (2 * n)
-                py = sum(p.point_a.y + p.point_b.y for p in pts) / (2 * n)
-                if acc[6] and self._last_substep:  # keep the end-of-step geometry
-                    acc[2:7] = [0.0, 0.0, 0.0, 0.0, 0]
-                acc[2] += px
-                acc[3] += py
-                acc[4] += cps.normal.x
-                acc[5] += cps.normal.y
-                acc[6] += 1
+    #: the callback readout's ``post_solve`` (a method: ``self`` is its ``world``)
+    _post_solve = post_solve
 
     def drive_to(self, name: str, pose: ArrayLike) -> None:
         """Set a kinematic body's velocity so it reaches ``pose`` (x, y, θ) after one step."""
@@ -477,35 +443,11 @@ class World:
         """
         if not self._parsed:
             self._parse()
-        out: list[ContactReading] = []
-        h = self.config.dt / self.config.substeps
-        ns = self.config.substeps
-        for (la, lb), acc in sorted(self._acc.items()):
-            hits = acc[6]
-            if hits == 0:
-                continue
-            # pymunk's normal points from shape a to shape b; total_impulse is the
-            # impulse applied to shape a (checked: a box at rest pushes the table down).
-            force = np.array([acc[0], acc[1]]) / (h * ns)
-            normal = -np.array([acc[4], acc[5]])
-            normal /= max(float(np.hypot(normal[0], normal[1])), 1e-300)
-            point = np.array([acc[2], acc[3]]) / hits
-            out.append(ContactReading(a=la, b=lb, point=point, normal=normal, force=force))
-        return out
+        return readings(self._acc, self.config.dt, self.config.substeps)
 
     def force_on(self, part: str, by: str) -> FloatArray:
         """Total force (2,) on part/body ``part`` from part/body ``by`` in the last step."""
-        total = np.zeros(2)
-        for c in self.contacts():
-            a_match = c.a == part or c.a.split("/")[0] == part
-            b_match = c.b == by or c.b.split("/")[0] == by
-            if a_match and b_match:
-                total += c.force
-            elif (c.b == part or c.b.split("/")[0] == part) and (
-                c.a == by or c.a.split("/")[0] == by
-            ):
-                total -= c.force
-        return total
+        return net_force(self.contacts(), part, by)
 
     def pose(self, name: str) -> FloatArray:
         """(x, y, θ) of a body's frame in the world."""
