@@ -13,12 +13,22 @@ import math
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from math import isfinite
 from typing import Literal
 
 from numpy.typing import ArrayLike
 
 from twin.arm import ArmGeometry, regrasp_rates
-from twin.fsm import Condition, Event, Guard, MachineError, StateMachine, Transition
+from twin.fsm import (
+    Condition,
+    Event,
+    Guard,
+    Holds,
+    MachineError,
+    StateMachine,
+    Transition,
+    compile_guard,
+)
 
 MotorMode = Literal["angle", "velocity", "volts"]
 
@@ -34,9 +44,16 @@ def check_finite(name: str, value: object) -> float:
     return v
 
 
-@dataclass(frozen=True)
+_SAMPLE_FIELDS = ("t", "theta_m1", "theta_m2", "tau_m1", "tau_m2")
+
+
+@dataclass(frozen=True, init=False)
 class ArmSample:
-    """One sample of the arm: time (s), motor angles (rad), sensed motor torques (N·m)."""
+    """One sample of the arm: time (s), motor angles (rad), sensed motor torques (N·m).
+
+    Every field is stored as a finite ``float``; anything else raises
+    :class:`MachineError` naming the first bad field.
+    """
 
     t: float
     theta_m1: float
@@ -44,8 +61,31 @@ class ArmSample:
     tau_m1: float
     tau_m2: float
 
+    def __init__(
+        self, t: float, theta_m1: float, theta_m2: float, tau_m1: float, tau_m2: float
+    ) -> None:
+        # Hot path (one sample per machine step): convert and check all five at
+        # once; on any failure redo it field by field for the error message.
+        try:
+            a, b, c, d, e = float(t), float(theta_m1), float(theta_m2), float(tau_m1), float(tau_m2)
+        except Exception:  # the per-field path below raises the right error
+            a = math.nan
+        if not (isfinite(a) and isfinite(b) and isfinite(c) and isfinite(d) and isfinite(e)):
+            raw = (t, theta_m1, theta_m2, tau_m1, tau_m2)
+            a, b, c, d, e = (
+                check_finite(f"sample {n}", v) for n, v in zip(_SAMPLE_FIELDS, raw, strict=True)
+            )
+        # Frozen: write the instance dict directly (what object.__setattr__ amounts to).
+        fields = self.__dict__
+        fields["t"] = a
+        fields["theta_m1"] = b
+        fields["theta_m2"] = c
+        fields["tau_m1"] = d
+        fields["tau_m2"] = e
+
     def __post_init__(self) -> None:
-        for name in ("t", "theta_m1", "theta_m2", "tau_m1", "tau_m2"):
+        """The same checks for dataclass subclasses, whose generated ``__init__`` calls this."""
+        for name in _SAMPLE_FIELDS:
             object.__setattr__(self, name, check_finite(f"sample {name}", getattr(self, name)))
 
     @classmethod
@@ -194,6 +234,9 @@ class ArmMachine:
         if any(v < 0 for v in dwell.values()):
             raise MachineError(f"dwell times must be >= 0 s, got {dwell}")
         self._arming = dict(arming)
+        self._arming_holds: dict[str, Holds] = {
+            s: compile_guard(g, floats=True) for s, g in self._arming.items()
+        }
         transitions = []
         for source, target, guard, gated in edges:
             # Safety exits (gated False) ignore dwell and arming.
@@ -222,7 +265,11 @@ class ArmMachine:
         self._theta_enter = (0.0, 0.0)
         self._armed = False
         self._retries = 0
-        self._recent: deque[tuple[float, float]] = deque(maxlen=self._mean_window or 1)
+        self._retries_f = 0.0
+        # The torque readings of the mean window, one deque per motor (summed by
+        # the builtin sum straight from the deque, in the order read).
+        self._recent1: deque[float] = deque(maxlen=self._mean_window or 1)
+        self._recent2: deque[float] = deque(maxlen=self._mean_window or 1)
         self.last_values: dict[str, float] = {}
 
     @property
@@ -267,52 +314,63 @@ class ArmMachine:
     def step(self, sample: ArmSample | Iterable[float]) -> tuple[ArmCommand, Event | None]:
         """Feed one sample; return (command to follow now, transition taken or None)."""
         s = sample if isinstance(sample, ArmSample) else ArmSample.from_row(sample)
+        t = s.t
+        th1, th2, tau1, tau2 = s.theta_m1, s.theta_m2, s.tau_m1, s.tau_m2
         if self._t_last is None:
-            self._t_enter = s.t
-            self._theta_enter = (s.theta_m1, s.theta_m2)
-        elif s.t < self._t_last:
-            raise MachineError(f"samples must be in time order: got t={s.t} after t={self._t_last}")
-        self._t_last = s.t
-        d1 = s.theta_m1 - self._theta_enter[0]
-        d2 = s.theta_m2 - self._theta_enter[1]
+            self._t_enter = t
+            self._theta_enter = (th1, th2)
+        elif t < self._t_last:
+            raise MachineError(f"samples must be in time order: got t={t} after t={self._t_last}")
+        self._t_last = t
+        e1, e2 = self._theta_enter
+        d1 = th1 - e1
+        d2 = th2 - e2
+        a1 = abs(d1)
+        a2 = abs(d2)
+        tau_sum = tau1 + tau2
+        # Every value is an exact float (the fast path of StateMachine.step_owned).
         values = {
-            "t": s.t,
-            "theta_m1": s.theta_m1,
-            "theta_m2": s.theta_m2,
-            "tau_m1": s.tau_m1,
-            "tau_m2": s.tau_m2,
-            "tau_sum": s.tau_m1 + s.tau_m2,
-            "tau_excess": s.tau_m1 + s.tau_m2 - self._tau_no_load,
-            "t_state": s.t - self._t_enter,
+            "t": t,
+            "theta_m1": th1,
+            "theta_m2": th2,
+            "tau_m1": tau1,
+            "tau_m2": tau2,
+            "tau_sum": tau_sum,
+            "tau_excess": tau_sum - self._tau_no_load,
+            "t_state": t - self._t_enter,
             "dtheta_m1": d1,
             "dtheta_m2": d2,
-            "travel": max(abs(d1), abs(d2)),
-            "retries": float(self._retries),
+            "travel": a2 if a2 > a1 else a1,  # max(a1, a2), as max() picks
+            "retries": self._retries_f,
         }
         if self._mean_window is not None:
             self._add_means(values, s)
-        arming = self._arming.get(self.state)
-        if arming is not None and not self._armed and arming.holds(values):
+        sm = self._sm
+        arming = self._arming_holds.get(sm.state)
+        if arming is not None and not self._armed and arming(values):
             self._armed = True
         values["armed"] = 1.0 if (arming is None or self._armed) else 0.0
         self.last_values = values
-        command, event = self._sm.step(s.t, values)
+        command, event = sm.step_owned(t, values, self._t_enter)
         if event is not None:
-            self._t_enter = s.t
-            self._theta_enter = (s.theta_m1, s.theta_m2)
+            self._t_enter = t
+            self._theta_enter = (th1, th2)
             self._armed = False
-            self._recent.clear()
+            self._recent1.clear()
+            self._recent2.clear()
             if (event.source, event.target) == self._retry_edge:
                 self._retries += 1
+                self._retries_f = float(self._retries)
         return command, event
 
     def _add_means(self, values: dict[str, float], s: ArmSample) -> None:
         """The windowed means of the torque readings since the state was entered."""
-        recent = self._recent
-        recent.append((s.tau_m1, s.tau_m2))
-        n = len(recent)
-        m1 = sum(r[0] for r in recent) / n
-        m2 = sum(r[1] for r in recent) / n
+        r1, r2 = self._recent1, self._recent2
+        r1.append(s.tau_m1)
+        r2.append(s.tau_m2)
+        n = len(r1)
+        m1 = sum(r1) / n
+        m2 = sum(r2) / n
         values["tau_m1_mean"] = m1
         values["tau_m2_mean"] = m2
         values["tau_excess_mean"] = m1 + m2 - self._tau_no_load

@@ -13,6 +13,14 @@ returns the command of its current state plus the transition taken, if any.
 It knows nothing of where samples come from: simulator, emulator or a real arm.
 The machine injects ``t_state`` (seconds since the current state was entered)
 into the values, so guards can require a minimum dwell.
+
+Speed (the closed-loop twins step a machine every 10 ms of simulated time):
+:func:`compile_guard` binds each guard's comparisons once (no per-condition
+dispatch on the operator), and a machine indexes its transitions by
+source state. Both reproduce :meth:`Guard.holds` and the original scan
+exactly, including which error a missing signal raises (the compiled guard
+falls back to :meth:`Guard.holds` on a ``KeyError``); tests/test_machine_fast.py
+replays recorded outputs of the original code.
 """
 
 from __future__ import annotations
@@ -134,6 +142,62 @@ class Event:
         }
 
 
+Holds = Callable[[Mapping[str, float]], bool]
+
+
+def _test(op: str, threshold: float, tol: float) -> Callable[[float], bool]:
+    """``v ↦ Condition.holds`` for one comparison, as :meth:`Condition.holds` evaluates it."""
+    if op == ">":
+        return lambda v: v > threshold
+    if op == ">=":
+        return lambda v: v >= threshold
+    if op == "<":
+        return lambda v: v < threshold
+    if op == "<=":
+        return lambda v: v <= threshold
+    if op == "==":
+        return lambda v: abs(v - threshold) <= tol
+    return lambda v: abs(v - threshold) > tol  # "!=" (ops were validated by Condition)
+
+
+def compile_guard(guard: Guard, *, floats: bool = False) -> Holds:
+    """A function equal to ``guard.holds``, with each comparison bound once.
+
+    ``floats=True`` is for values that are all exact ``float`` s (then
+    ``float(v)`` is ``v`` and is skipped). Conditions are evaluated in order
+    and stop at the first that fails, as :meth:`Guard.holds` does; a missing
+    signal (``KeyError``) re-runs :meth:`Guard.holds`, which raises the same
+    :class:`MachineError` it always did. Guards or conditions of subclasses
+    (which may override ``holds``) are not compiled: their own ``holds`` is
+    returned.
+    """
+    if type(guard) is not Guard or any(type(c) is not Condition for c in guard.conditions):
+        return guard.holds
+    tests = tuple((c.signal, _test(c.op, c.threshold, c.tol)) for c in guard.conditions)
+    reference = guard.holds
+    if len(tests) == 1:  # the common case: one comparison, no loop
+        ((key, test),) = tests
+
+        def holds_one(v: Mapping[str, float]) -> bool:
+            try:
+                return test(v[key] if floats else float(v[key]))
+            except KeyError:
+                return reference(v)
+
+        return holds_one
+
+    def holds(v: Mapping[str, float]) -> bool:
+        try:
+            for key, test in tests:
+                if not test(v[key] if floats else float(v[key])):
+                    return False
+            return True
+        except KeyError:
+            return reference(v)
+
+    return holds
+
+
 C = TypeVar("C")
 
 
@@ -173,6 +237,10 @@ class StateMachine(Generic[C]):
         self.state = initial
         self.events: list[Event] = []
         self._t_enter: float | None = None
+        # Compiled guards by source state, in transition order, for ``transitions``
+        # as they were when compiled (rebuilt if the attribute is replaced).
+        self._compiled_for: Sequence[Transition] | None = None
+        self._tables: dict[bool, dict[str, tuple[tuple[Holds, Transition], ...]]] = {}
 
     def reset(self) -> None:
         """Back to the initial state with no history."""
@@ -195,10 +263,49 @@ class StateMachine(Generic[C]):
             )
         vals = dict(values)
         vals["t_state"] = t - self._t_enter
-        event: Event | None = None
-        if not self.done:
+        return self._fire(t, vals, False)
+
+    def step_owned(
+        self, t: float, values: dict[str, float], t_enter: float
+    ) -> tuple[C, Event | None]:
+        """:meth:`step` for a caller that built ``values`` for this call only.
+
+        ``values`` must hold only exact ``float`` s and ``t_state = t - t_enter``.
+        When ``t_enter`` is this machine's own entry time (the same object, so
+        ``t_state`` is bit for bit what :meth:`step` would write), ``values`` is
+        used without the copy :meth:`step` makes, and is not modified.
+        """
+        if self._t_enter is None:
+            self._t_enter = t
+        if self.events and t < self.events[-1].t:
+            raise MachineError(
+                f"samples must be in time order: got t={t} after t={self.events[-1].t}"
+            )
+        if t_enter is not self._t_enter or "t_state" not in values:
+            values = dict(values)
+            values["t_state"] = t - self._t_enter
+        return self._fire(t, values, True)
+
+    def _table(self, floats: bool) -> dict[str, tuple[tuple[Holds, Transition], ...]]:
+        """The transitions by source state, in order, with their compiled guards."""
+        if self._compiled_for is not self.transitions:
+            self._compiled_for = self.transitions
+            self._tables = {}
+        table = self._tables.get(floats)
+        if table is None:
+            rows: dict[str, list[tuple[Holds, Transition]]] = {}
             for tr in self.transitions:
-                if tr.source == self.state and tr.guard.holds(vals):
+                rows.setdefault(tr.source, []).append((compile_guard(tr.guard, floats=floats), tr))
+            table = self._tables[floats] = {k: tuple(v) for k, v in rows.items()}
+        return table
+
+    def _fire(self, t: float, vals: dict[str, float], floats: bool) -> tuple[C, Event | None]:
+        """Take the first transition out of the current state whose guard holds."""
+        event: Event | None = None
+        state = self.state
+        if state not in self.terminal:
+            for holds, tr in self._table(floats).get(state, ()):
+                if holds(vals):
                     event = Event(
                         t=t,
                         source=tr.source,
