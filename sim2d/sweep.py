@@ -330,10 +330,20 @@ def _run_local(
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    from sim2d.sweep_trials import planned_for, seed_plans
+
     ctx = multiprocessing.get_context("forkserver")
+    # the workers start with the plans this process made when it checked the specs
+    # (each worker would spend ~0.75 s per Table 4.1 pick plan); preloading more than
+    # sim2d.sweep in the fork server only moves the twin's imports (~0.7 s) from the
+    # workers, which import in parallel, to the server, which imports before any
+    # worker starts
     ctx.set_forkserver_preload(["sim2d.sweep"])
+    plans = planned_for(list(dict.fromkeys(spec for spec, _ in jobs)))
     results: list[TrialResult | None] = [None] * total
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=seed_plans, initargs=(plans,)
+    ) as pool:
         futures = {pool.submit(run_trial, spec, seed): i for i, (spec, seed) in enumerate(jobs)}
         for done, fut in enumerate(as_completed(futures), start=1):
             results[futures[fut]] = fut.result()

@@ -278,9 +278,36 @@ def _offset_object(obj: Any, *, mass: Any, com_offset: Any) -> Any:
     return PlanarObject(obj.polygon, mass=m, com=com, inertia_com=inertia, name=obj.name)
 
 
+#: Plans made by another process for these specs (:func:`seed_plans`), used as they are.
+_SEEDED: dict[tuple[str, TrialSpec], Any] = {}
+
+
+def planned_for(specs: list[TrialSpec]) -> dict[tuple[str, TrialSpec], Any]:
+    """This process's plans of the pick and dynamic ``specs`` (computing any not cached)."""
+    out: dict[tuple[str, TrialSpec], Any] = {}
+    for spec in specs:
+        if spec.task == "pick":
+            out["pick", spec] = pick_scene_for(spec)
+        elif spec.task == "dynamic":
+            out["dynamic", spec] = dynamic_plan_for(spec)
+    return out
+
+
+def seed_plans(plans: dict[tuple[str, TrialSpec], Any]) -> None:
+    """Take plans made elsewhere (:func:`planned_for`): a worker process's initializer.
+
+    A plan is a pure function of its spec, so a copy is what this process would
+    compute (0.75 s for a Table 4.1 pick); trial results do not change.
+    """
+    _SEEDED.update(plans)
+
+
 @lru_cache(maxsize=64)
 def pick_scene_for(spec: TrialSpec) -> Any:
     """Plan and scene of a pick spec: deterministic, so cached per process."""
+    seeded = _SEEDED.get(("pick", spec))
+    if seeded is not None:
+        return seeded
     from sim2d.tipping_scene import pick_scene
     from twin.library import load_library, planar_object
     from twin.pick_search import find_pick_plan
@@ -345,6 +372,9 @@ def _point(text: Any, name: str) -> tuple[float, float]:
 @lru_cache(maxsize=64)
 def dynamic_plan_for(spec: TrialSpec) -> Any:
     """The dynamic plan of a spec: deterministic, so cached per process."""
+    seeded = _SEEDED.get(("dynamic", spec))
+    if seeded is not None:
+        return seeded
     from sim2d.dynamic import plan_for_scale
     from twin.dynamic_mechanics import DynamicGrasp
     from twin.library import planar_object

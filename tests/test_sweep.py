@@ -276,3 +276,21 @@ def test_cli_errors_are_one_line_exit_2(cli: Any, args: tuple[str, ...], message
     code, _, err = cli(*args, "--json")
     assert code == 2
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_workers_start_with_the_parents_plans() -> None:
+    from sim2d import sweep_trials
+
+    pick = TrialSpec.make("pick", {"object": "t41-07-beverage-container", "max_time": 12.5})
+    serp = TrialSpec.make("serpentine", {"radius": 0.03})
+    plans = sweep_trials.planned_for([pick, serp])
+    assert list(plans) == [("pick", pick)]  # the serpentine has no plan to hand over
+    # a worker given a plan uses it as it is, without planning again
+    other = TrialSpec.make("pick", {"object": "t41-07-beverage-container", "max_time": 12.25})
+    sentinel = object()
+    sweep_trials.seed_plans({("pick", other): sentinel})
+    try:
+        assert sweep_trials.pick_scene_for(other) is sentinel
+    finally:
+        sweep_trials._SEEDED.clear()
+        sweep_trials.pick_scene_for.cache_clear()
