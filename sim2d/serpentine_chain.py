@@ -54,6 +54,7 @@ from sim2d.serpentine_rig import (
 )
 from sim2d.serpentine_world import BatchedWorld, BodyReader
 from sim2d.world import SimConfig, World
+from sim2d.world_native import body_torque_setter
 from twin.geometry import GRAVITY, FloatArray
 
 #: How the plant reads contact forces: one batched query per substep (fast), or
@@ -181,6 +182,7 @@ class ChainPlant:
         self._pushes: list[tuple[pymunk.Body, tuple[float, float]]] = []
         #: (t s, hinge index 0-based that was unlocked, motor angle rad)
         self.unlock_log: list[tuple[float, int, float]] = []
+        self._set_tendon = body_torque_setter(self.links[-1])  # the C call, at every substep
         w.on_substep(self._apply_loads)
 
     # ---- building ------------------------------------------------------
@@ -284,7 +286,7 @@ class ChainPlant:
         # on the proximal one (generalised force τ per joint, any lock state). Summed
         # per body, every link but the last gets −τ + τ = 0 (exactly, in floating
         # point) and the base takes +τ, so only the last link's torque is set.
-        self.links[-1].torque = -self._torque
+        self._set_tendon(-self._torque)
 
     def _servo(self, close: bool) -> None:
         m, dt = self.motor, self.world.config.dt

@@ -30,27 +30,19 @@ body of its own. Units SI, planar frame as :mod:`sim2d.world`.
 
 from __future__ import annotations
 
-from typing import cast
+from collections.abc import Callable
 
 import numpy as np
 import pymunk
 import pymunk.batch as batch
 
 from sim2d.world import ContactReading, SimConfig, SimError, World
+from sim2d.world_log import ARBITER_FIELDS, ArbiterLog, _Query
+from sim2d.world_native import native_stepper
 
 _AF = batch.ArbiterFields
-#: Arbiter fields read after each substep (int record: a, b, count; float record below).
-ARBITER_FIELDS = (
-    _AF.BODY_A_ID
-    | _AF.BODY_B_ID
-    | _AF.TOTAL_IMPULSE
-    | _AF.NORMAL
-    | _AF.CONTACT_COUNT
-    | _AF.POINT_A_1
-    | _AF.POINT_B_1
-    | _AF.POINT_A_2
-    | _AF.POINT_B_2
-)
+#: Arbiter fields read after each substep (int record: a, b, count; float record below):
+#: the same as :class:`sim2d.world_log.ArbiterLog`'s, which reads them.
 _LAYOUT = batch.get_arbiter_layout(ARBITER_FIELDS)
 _FS, _IS = _LAYOUT.float_stride, _LAYOUT.int_stride
 _IMP = _LAYOUT[_AF.TOTAL_IMPULSE][0]
@@ -75,7 +67,9 @@ class BatchedWorld(World):
         self.space.on_collision(
             None, None, pre_solve=pymunk.empty_callback, post_solve=pymunk.empty_callback
         )
-        self._buf = batch.Buffer()
+        self._own_handlers.add((None, None))  # no-ops: they never change the space
+        self._log = ArbiterLog(self.space)
+        self._stepper: Callable[[float], None] | None = None  # set at the first step
         self._body_label: dict[int, str] = {}
         self._ints: list[int] = []
         self._floats: list[float] = []
@@ -99,25 +93,38 @@ class BatchedWorld(World):
             )
         super().add_body(name, body, shapes, labels)
         self._body_label[body.id] = names.pop()
+        self._stepper = None  # a body to check: pymunk's step, once
 
     def use_pair_friction(self, type_a: int, type_b: int) -> None:
         """Set μ from :meth:`World.set_mu` for shapes of collision types a and b (pre_solve)."""
         self.space.on_collision(type_a, type_b, pre_solve=self._pre_solve)
+        self._own_handlers.add((type_a, type_b))  # it only sets the friction
+        self._stepper = None
 
     def step(self) -> None:
-        """Advance one ``dt`` in ``substeps``; read every arbiter after each substep."""
-        buf, space = self._buf, self.space
+        """Advance one ``dt`` in ``substeps``; read every arbiter after each substep.
+
+        The step is Chipmunk's own when safe (:func:`sim2d.world_native.native_stepper`:
+        nothing pending, only World's handlers; constraints may come and go between
+        steps, as the chain's locks and pawls do); the query reuses one request
+        (:class:`sim2d.world_log.ArbiterLog`). Same physics and records as
+        ``Space.step`` + ``batch.get_space_arbiters``.
+        """
+        step = self._stepper
+        if step is None:
+            step = self._stepper = native_stepper(self.space, own=self._own_handlers)
+        log = self._log
+        read = log.read
         cfg = self.config
         h = cfg.dt / cfg.substeps
         hooks = self._substep_hooks
-        buf.clear()
+        log.clear()
         for _ in range(cfg.substeps):
             for hook in hooks:
                 hook()
-            space.step(h)
-            batch.get_space_arbiters(space, ARBITER_FIELDS, buf)  # appends the records
-        self._ints = memoryview(buf.int_buf()).cast("P").tolist()
-        self._floats = cast(list[float], memoryview(buf.float_buf()).cast("d").tolist())
+            step(h)
+            read()  # appends the records
+        self._ints, self._floats = log.lists()
         self._sums = None
         self.time = (self.steps + 1) * cfg.dt
         self.steps += 1
@@ -196,14 +203,21 @@ class BodyReader:
         self._ids: list[int] = []
         self._rows: list[int] = []
         self._buf = batch.Buffer()
+        q = _Query(  # pymunk's body query with one reused request
+            space,
+            self._buf,
+            fields=BODY_FIELDS,
+            each="cpSpaceEachBody",
+            iterator="pmSpaceBodyGetIteratorFuncBatched",
+            public=batch.get_space_bodies,
+        )
+        self._query, self._lists = q.call, q.lists
 
     def read(self) -> list[float]:
         """Flat list ``[angle, x, y, ω] * len(bodies)``, in the order given."""
-        buf = self._buf
-        buf.clear()
-        batch.get_space_bodies(self.space, BODY_FIELDS, buf)
-        ids = memoryview(buf.int_buf()).cast("P").tolist()
-        floats = cast(list[float], memoryview(buf.float_buf()).cast("d").tolist())
+        self._buf.clear()
+        self._query()
+        ids, floats = self._lists()
         if ids != self._ids:  # bodies were added or removed: map again
             row = {b: r for r, b in enumerate(ids)}
             self._ids = ids

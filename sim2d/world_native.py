@@ -110,6 +110,20 @@ def body_force_setter(body: pymunk.Body) -> Callable[[tuple[float, float]], None
         return set_force
 
 
+def body_torque_setter(body: pymunk.Body) -> Callable[[float], None]:
+    """The C call behind ``body.torque = t`` (the property without pymunk's private names)."""
+    try:
+        from pymunk._chipmunk_cffi import lib as chipmunk
+
+        return cast(Callable[[float], None], partial(chipmunk.cpBodySetTorque, body._body))
+    except AttributeError:  # pragma: no cover - another pymunk 7 release
+
+        def set_torque(t: float) -> None:
+            body.torque = t
+
+        return set_torque
+
+
 def follow(world: World, name: str, poses: FloatArray) -> None:
     """:meth:`sim2d.world.World.follow`'s loop: ``poses`` (M, 3), ``name`` a kinematic body
     of a prepared world with the batched readout."""

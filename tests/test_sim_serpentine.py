@@ -285,3 +285,20 @@ def test_position_a_closes_the_proximal_links_and_c_only_the_last() -> None:
         assert res.outcome_of().holding_links == (5,) and res.outcome_of().moved_m < 2e-3
     assert oil_c.outcome == "held" and oil_c.outcome_of().n_f == 1
     assert coffee_c.outcome == "slipped" and coffee_c.outcome_of().n_f == 2
+
+
+def test_the_chain_steps_by_chipmunks_own_step_and_keeps_it_through_unlocks() -> None:
+    # BatchedWorld calls cpSpaceStep itself (no pending adds, only its own handlers);
+    # locks (a gear removed) and pawls (a spring added) between steps keep that valid
+    from functools import partial
+
+    import pymunk
+
+    g = ChainGeometry()
+    plant = ChainPlant([CylinderSpec(0.05, g.position_x("B"), mass_kg=0.3, mu=0.4)], geometry=g)
+    for _ in range(3000):
+        plant.advance(True)
+    assert isinstance(plant.world._stepper, partial)  # Chipmunk's step, not Space.step
+    assert len(plant.unlock_log) >= 1  # a lock opened (its gear left the space) meanwhile
+    pawls = [c for c in plant.world.space.constraints if isinstance(c, pymunk.DampedRotarySpring)]
+    assert pawls  # and a pawl was added
