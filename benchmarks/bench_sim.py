@@ -38,6 +38,15 @@ readout costs.
 * ``dynamic`` — the dynamic pick of the library's aluminium 8020 bar at
   h0 = 1.2·h0_min (tests/test_sim_dynamic.py's BAR, T = 0.7 s); also with
   World's callback readout and with the wrist read every 1 ms.
+* ``serpentine`` — the serpentine chain closing on a coffee-package-like
+  cylinder (R = 50 mm, 0.3 kg, μ = 0.4) at palm position B with
+  ``simulate_grasp``'s defaults (2 substeps, the Fig. 6.9 controller); also
+  with World's callback readout. Its world changes during the run (locks
+  removed, pawls added): the bare world replays those constraint changes at
+  the same substeps, and the tendon torque set before each substep. The
+  twin's per-pair friction ``pre_solve`` callbacks are checked during the
+  capture: where they never change μ the bare world has none, else it sets
+  the same per-pair μ (said in the output).
 
 docs/sim2d-performance.md has the results.
 
@@ -103,6 +112,8 @@ def compare(
     print(f"  bare: same bodies, shapes and motion; same physics: "
           f"{'yes' if identical else 'NO'}; twin uses Python collision callbacks: "
           f"{'yes' if cap.callbacks else 'no'}{extra}")  # fmt: skip
+    if cap.changes or cap.modified:
+        print(f"  bare: {cap.notes()}")
     print(f"  {'bare pymunk':44s} {best_bare * us:7.1f} µs/step   RTF {sim_s / best_bare:6.1f}")
     print(
         f"  {'bare pymunk, C step called directly':44s} {best_native * us:7.1f} µs/step   "
@@ -282,8 +293,44 @@ def dynamic(repeats: int) -> int:
     )
 
 
+def serpentine(repeats: int) -> int:
+    """The chain's grasp of a coffee-package-like cylinder at palm position B: twin vs bare."""
+    from sim2d.serpentine import ChainGeometry, CylinderSpec, simulate_grasp
+
+    spec = CylinderSpec(0.05, ChainGeometry().position_x("B"), mass_kg=0.3, mu=0.4)
+    dt = 1e-3
+    first, cap = capture(lambda: simulate_grasp([spec], dt=dt))
+    steps = len(first.trajectory.t)
+    unlocks = " ".join(f"{u.hinge}@{u.t:.3f}s" for u in first.unlocks)
+    print(
+        f"serpentine: outcome {first.outcome}, {steps} steps, unlocks {unlocks or '-'}, "
+        f"events {' '.join(e.guard for e in first.events)}"
+    )
+    if len(cap.velocities) != steps * max(1, round(dt / cap.h) if cap.h else 1):
+        # a step the Space.step wrapper did not see (a C path the capture does not know)
+        print(f"serpentine: the capture saw {len(cap.velocities)} substeps for {steps} steps; "
+              f"cannot build the bare world")  # fmt: skip
+        return 1
+    return compare(
+        "serpentine, coffee package at B (defaults: 2 substeps, the Fig. 6.9 controller)",
+        {
+            "full twin (batched readout)": lambda: simulate_grasp([spec], dt=dt),
+            "full twin (World callbacks readout)": lambda: simulate_grasp(
+                [spec], dt=dt, contact_readout="callbacks"
+            ),
+        },
+        lambda res: len(res.trajectory.t) * dt,
+        repeats,
+        dt=dt,
+    )
+
+
 #: Scenario name → function(repeats) -> exit code. Other sims add theirs here.
-PARTS: dict[str, Callable[[int], int]] = {"tipping": tipping, "dynamic": dynamic}
+PARTS: dict[str, Callable[[int], int]] = {
+    "tipping": tipping,
+    "dynamic": dynamic,
+    "serpentine": serpentine,
+}
 
 
 def main(argv: list[str]) -> int:

@@ -1,5 +1,7 @@
 /*
- * sim2d._armstep: the tipping twin's steps between two motor readings, in C.
+ * sim2d._armstep: the twins' C loops. This file: the tipping twin's steps between two
+ * motor readings (and the benchmarks' replay of a bare world); sim2d/_chainstep.c: the
+ * serpentine chain's step (sim2d.serpentine_native).
  *
  * The same arithmetic, in the same order, as sim2d/arm_advance.py (which writes out
  * ArmPlant.step + ArmPlant.state_row, sim2d/arm_plant.py) and the contact parse of
@@ -15,26 +17,7 @@
  * properties and its batch module call). Compile without FMA contraction
  * (-ffp-contract=off, setup.py) so that every product and sum rounds as Python's.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
-#include <math.h>
-#include <stdint.h>
-
-typedef struct {
-    double x, y;
-} Vect; /* Chipmunk's cpVect with cpFloat = double (checked by the Python side) */
-
-typedef void (*StepFn)(void *space, double dt);
-typedef void (*ArbiterFn)(void *arbiter, void *data);
-typedef void (*EachArbiterFn)(void *space, ArbiterFn fn, void *data);
-typedef void (*BodiesFn)(void *arbiter, void **a, void **b);
-typedef Vect (*ArbiterVectFn)(void *arbiter);
-typedef int (*CountFn)(void *arbiter);
-typedef Vect (*PointFn)(void *arbiter, int i);
-typedef Vect (*BodyVectFn)(void *body);
-typedef double (*BodyFloatFn)(void *body);
-typedef void (*SetVectFn)(void *body, Vect v);
-typedef void (*SetFloatFn)(void *body, double v);
+#include "_armstep.h"
 
 /* Field order = sim2d.arm_native.CONTEXT_FIELDS; every field is 8 bytes. */
 typedef struct {
@@ -165,6 +148,8 @@ static void step_and_parse(const Context *c, Parse *p) {
     }
 }
 
+
+
 static const double NONE_ROW[6] = {NAN, NAN, NAN, NAN, 0.0, 0.0};
 
 /* n steps; returns the steps taken (stops after a step whose object fell). */
@@ -286,10 +271,6 @@ static Py_ssize_t advance(const Context *c, double *st, double *out, Py_ssize_t 
     return taken;
 }
 
-static void *as_pointer(PyObject *o) {
-    if (o == Py_None) return NULL;
-    return PyLong_AsVoidPtr(o);
-}
 
 PyDoc_STRVAR(advance_doc,
              "advance(context, state, rows, n, targets1, targets2) -> steps taken\n\n"
@@ -380,6 +361,7 @@ static PyObject *py_replay(PyObject *self, PyObject *const *args, Py_ssize_t nar
 static PyMethodDef methods[] = {
     {"advance", (PyCFunction)(void (*)(void))py_advance, METH_FASTCALL, advance_doc},
     {"replay", (PyCFunction)(void (*)(void))py_replay, METH_FASTCALL, replay_doc},
+    {"chain_step", (PyCFunction)(void (*)(void))py_chain_step, METH_FASTCALL, chain_doc},
     {NULL, NULL, 0, NULL},
 };
 
@@ -394,7 +376,7 @@ PyMODINIT_FUNC PyInit__armstep(void) {
     if (m == NULL) return NULL;
     if (PyModule_AddIntConstant(m, "CONTEXT_SIZE", (long)sizeof(Context)) < 0 ||
         PyModule_AddIntConstant(m, "STATE_SIZE", (long)S_SIZE) < 0 ||
-        PyModule_AddIntConstant(m, "ROW", ROW) < 0) {
+        PyModule_AddIntConstant(m, "ROW", ROW) < 0 || chain_constants(m) < 0) {
         Py_DECREF(m);
         return NULL;
     }

@@ -18,7 +18,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol
 
@@ -289,7 +289,7 @@ def simulate_grasp(
     rng = np.random.default_rng(seed)
     n_steps = max(1, round(duration_s / dt))
     n = geom.n_links
-    rec = _Recorder(geom, [s.name for s in specs])
+    rec = _Recorder(geom, [s.name for s in specs], plant.record_bodies(n_steps + 1))
     contacts: list[LinkContact] = []
     untouched = [[True] * n for _ in specs]  # (object, link) pairs not pressed yet
     events: list[Event] = []
@@ -305,8 +305,10 @@ def simulate_grasp(
         if force_noise_n:
             noisy = np.asarray(forces) + rng.normal(0.0, force_noise_n, n)
             forces = np.maximum(0.0, noisy).tolist()
-        rec.add(raw, tau, forces, plant.set_point)
+        rec.add(raw, tau, forces, plant._set_point)
         for j, row in enumerate(raw.object_forces):  # first presses, by object then link
+            if max(row) < contact_force_n:
+                continue
             for k, f in enumerate(row):
                 if f >= contact_force_n and untouched[j][k]:
                     untouched[j][k] = False
@@ -328,8 +330,8 @@ def simulate_grasp(
     traj = rec.build(events)
     st = plant.state_from(raw)
     if halt_poses is None:  # never halted: judge over the last hold window
-        i0 = max(0, len(rec.bodies) - 1 - round(hold_s / dt))
-        halt_poses = np.array(rec.bodies[i0][4 * n :]).reshape(len(specs), 4)[:, 1:3]
+        i0 = max(0, len(rec.t) - 1 - round(hold_s / dt))
+        halt_poses = np.array(rec.body_row(i0)[4 * n :]).reshape(len(specs), 4)[:, 1:3]
     outcomes = tuple(
         _judge(spec, j, st, halt_poses[j], t_halt is not None, geom, contact_gap_m, held_motion_m)
         for j, spec in enumerate(specs)
@@ -401,9 +403,16 @@ def _judge(
 class _Recorder:
     """Columnar recorder: keeps each step's raw lists, turns them into arrays at the end."""
 
-    def __init__(self, geometry: ChainGeometry, names: list[str]) -> None:
+    def __init__(
+        self,
+        geometry: ChainGeometry,
+        names: list[str],
+        body_rows: Callable[[], FloatArray] | None = None,
+    ) -> None:
         self.geometry = geometry
         self.names = names
+        #: the plant's own recording of the body rows (its C step writes them), if any
+        self._body_rows = body_rows
         self.t: list[float] = []
         #: per step: [angle, x, y, ω] of links 1 … n and of each object (RawStep.bodies)
         self.bodies: list[list[float]] = []
@@ -415,16 +424,30 @@ class _Recorder:
 
     def add(self, raw: RawStep, tau: float, forces: list[float], set_point: float) -> None:
         self.t.append(raw.t)
-        self.bodies.append(raw.bodies)
+        if self._body_rows is None:
+            self.bodies.append(raw.bodies)
         self.torques.append(tau)
         self.forces.append(forces)
         self.set_points.append(set_point)
         self.locked.append(raw.locked)
 
+    def body_row(self, i: int) -> list[float]:
+        """``RawStep.bodies`` of recorded step ``i``."""
+        if self._body_rows is not None:
+            return self._body_rows()[i].tolist()  # type: ignore[no-any-return]
+        return self.bodies[i]
+
     def build(self, events: list[Event]) -> Trajectory:
         g = self.geometry
         n, rows = g.n_links, len(self.t)
-        s = np.array(self.bodies, dtype=np.float64).reshape(rows, -1)
+        width = 4 * (n + len(self.names))
+        if self._body_rows is not None:
+            s = self._body_rows()
+            if s.shape != (rows, width):  # pragma: no cover - a plant stepped elsewhere too
+                raise SerpentineSimError(f"body rows {s.shape} for {rows} recorded steps")
+        else:
+            flat = itertools.chain.from_iterable(self.bodies)  # faster than np.array(lists)
+            s = np.fromiter(flat, dtype=np.float64, count=rows * width).reshape(rows, width)
         angles = s[:, 0 : 4 * n : 4]
         phi = np.empty_like(angles)
         phi[:, 0] = g.open_angle_rad - angles[:, 0]
@@ -437,8 +460,9 @@ class _Recorder:
         hx[:, 1:] = s[:, 1 : 4 * n : 4] + g.link_m * np.cos(angles)
         hy[:, 1:] = s[:, 2 : 4 * n : 4] + g.link_m * np.sin(angles)
         theta = np.arctan2(hy[:, 1:] - hy[:, :-1], hx[:, 1:] - hx[:, :-1])
-        forces = np.array(self.forces, dtype=np.float64).reshape(rows, n)
-        locked = np.array(self.locked, dtype=np.float64).reshape(rows, n)
+        chain = itertools.chain.from_iterable
+        forces = np.fromiter(chain(self.forces), dtype=np.float64, count=rows * n).reshape(rows, n)
+        locked = np.fromiter(chain(self.locked), dtype=np.float64, count=rows * n).reshape(rows, n)
         signals: dict[str, FloatArray] = {
             "m1.angle": g.open_angle_rad - angles[:, -1],
             "m1.velocity": -s[:, 4 * n - 1],

@@ -37,13 +37,14 @@ callbacks; both give the same readings (docs/sweep.md, "Speed").
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 import numpy as np
 import pymunk
 
+from sim2d.serpentine_native import ChainNative, chain_native
 from sim2d.serpentine_rig import (
     ChainGeometry,
     CylinderSpec,
@@ -184,6 +185,8 @@ class ChainPlant:
         self.unlock_log: list[tuple[float, int, float]] = []
         self._set_tendon = body_torque_setter(self.links[-1])  # the C call, at every substep
         w.on_substep(self._apply_loads)
+        #: the C step (sim2d.serpentine_native), made at the first step; False: Python
+        self._native: ChainNative | bool | None = None
 
     # ---- building ------------------------------------------------------
     def _build_chain(self) -> None:
@@ -278,6 +281,8 @@ class ChainPlant:
         body = self.world.bodies[name]
         self._pushes = [(b, f) for b, f in self._pushes if b is not body]
         self._pushes.append((body, (float(force_n[0]), float(force_n[1]))))
+        if isinstance(self._native, ChainNative):
+            self._native.set_pushes()
 
     def _apply_loads(self) -> None:
         for body, f in self._pushes:  # pymunk clears applied forces after every substep
@@ -354,6 +359,18 @@ class ChainPlant:
                     per_obj[ja][kb] += fn
         return pads, per_obj
 
+    def record_bodies(self, capacity: int = 4096) -> Callable[[], FloatArray] | None:
+        """Have the C step (:mod:`sim2d.serpentine_native`) also keep every step's
+        ``RawStep.bodies`` in an array from now on; returns the function that reads it
+        (steps × 4·bodies), or ``None`` when the plant steps in Python (keep the lists)."""
+        native = self._native
+        if native is None:
+            native = self._native = chain_native(self) or False
+        if not native:
+            return None
+        native.record_bodies(capacity)  # type: ignore[union-attr]
+        return native.body_rows  # type: ignore[union-attr]
+
     @property
     def set_point(self) -> float:
         """The servo's motor-angle set point (rad)."""
@@ -364,7 +381,15 @@ class ChainPlant:
         return self.state_from(self.advance(close))
 
     def advance(self, close: bool) -> RawStep:
-        """:meth:`step` without building the :class:`PlantState` (see :class:`RawStep`)."""
+        """:meth:`step` without building the :class:`PlantState` (see :class:`RawStep`).
+
+        In C when it can (:mod:`sim2d.serpentine_native`; the same result, bit for bit).
+        """
+        native = self._native
+        if native is None:
+            native = self._native = chain_native(self) or False
+        if native:
+            return native.advance(close)  # type: ignore[union-attr]
         self._servo(close)
         w = self.world
         w.step()
@@ -403,10 +428,14 @@ class ChainPlant:
         )
 
     def _release_locks(self, pads: list[float]) -> None:
-        lk = self.lock
         a, lever = self._lever_gain, self._lever
         for k, f in enumerate(pads):
             lever[k] += a * (f - lever[k])
+        self._open_locks()
+
+    def _open_locks(self) -> None:
+        """Open every lock whose lever has reached the release force (Fig. 6.2)."""
+        lk, lever = self.lock, self._lever
         state = self.hinge_state
         for k in range(1, self.geometry.n_links):  # pad of link k (0-based k-1) → hinge k
             if state[k] != "locked" or lever[k - 1] < lk.unlock_force_n:

@@ -62,16 +62,11 @@ class BatchedWorld(World):
     """:class:`World` with callback-free friction and a batched contact readout."""
 
     def __init__(self, config: SimConfig | None = None) -> None:
-        super().__init__(config)
-        # Replace World's wildcard callbacks by pymunk's no-op ones.
-        self.space.on_collision(
-            None, None, pre_solve=pymunk.empty_callback, post_solve=pymunk.empty_callback
-        )
-        self._own_handlers.add((None, None))  # no-ops: they never change the space
+        super().__init__(config, readout="batched")  # World installs no wildcard handler
         self._log = ArbiterLog(self.space)
         self._stepper: Callable[[float], None] | None = None  # set at the first step
         self._body_label: dict[int, str] = {}
-        self._ints: list[int] = []
+        self._ints: list[int] | None = []  # None: in the query's buffer (_records)
         self._floats: list[float] = []
         self._sums: dict[tuple[str, str], PairSum] | None = {}
 
@@ -129,13 +124,25 @@ class BatchedWorld(World):
         self.time = (self.steps + 1) * cfg.dt
         self.steps += 1
 
+    def _records_pending(self) -> None:
+        """A step was taken by other code (sim2d.serpentine_native) that ran the same
+        query: its records are in the buffer; :meth:`_records` reads them on demand."""
+        self._ints = None
+        self._sums = None
+
+    def _records(self) -> tuple[list[int], list[float]]:
+        """The last step's arbiter records (ints, floats), as flat lists."""
+        if self._ints is None:
+            self._ints, self._floats = self._log.lists()
+        return self._ints, self._floats
+
     def pair_sums(self) -> dict[tuple[str, str], PairSum]:
         """Readings of the last step per pair (a, b) of part names (see :data:`PairSum`)."""
         if self._sums is not None:
             return self._sums
         sums: dict[tuple[str, str], PairSum] = {}
         label = self._body_label
-        ints, floats = self._ints, self._floats
+        ints, floats = self._records()
         # records in substep order: a later substep's normal replaces an earlier one
         for r in range(len(ints) // _IS):
             i, f = r * _IS, r * _FS
@@ -159,7 +166,7 @@ class BatchedWorld(World):
         (m) of the last substep with contact."""
         out: list[ContactReading] = []
         cfg = self.config
-        ints, floats = self._ints, self._floats
+        ints, floats = self._records()
         for (la, lb), s in sorted(self.pair_sums().items()):
             if not s[4]:
                 continue

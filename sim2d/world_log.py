@@ -76,6 +76,8 @@ class _Query:
         public: Callable[[pymunk.Space, Any, batch.Buffer], None],
     ) -> None:
         self.call: Callable[[], None]
+        #: (request, int array, float array) cdata of the native query (None: public)
+        self.handles: tuple[Any, Any, Any] | None = None
         self.ints: Callable[[], int]
         self.lists: Callable[[], tuple[list[int], list[float]]]
         try:
@@ -92,6 +94,7 @@ class _Query:
             unpack = ffi.unpack
             self.lists = lambda: (unpack(ia.arr, ia.num), unpack(fa.arr, fa.num))
             self.native = True
+            self.handles = (data, ia, fa)
         except Exception:  # any change in pymunk's private API: use the public one
             self.call = partial(public, space, fields, buffer)
             size = np.dtype(np.uintp).itemsize
@@ -123,6 +126,8 @@ class ArbiterLog:
         #: Every record as flat lists (ints, floats): ``IS``/``FS`` elements per record.
         self.lists = q.lists
         self.native = q.native
+        #: the native query's (request, int array, float array) cdata, or None
+        self.handles = q.handles
 
     def clear(self) -> None:
         """Forget every record."""

@@ -290,14 +290,22 @@ def test_position_a_closes_the_proximal_links_and_c_only_the_last() -> None:
 def test_the_chain_steps_by_chipmunks_own_step_and_keeps_it_through_unlocks() -> None:
     # BatchedWorld calls cpSpaceStep itself (no pending adds, only its own handlers);
     # locks (a gear removed) and pawls (a spring added) between steps keep that valid
+    # (the Python path of the plant: sim2d.serpentine_native off)
     from functools import partial
 
     import pymunk
 
+    import sim2d.serpentine_native as serpentine_native
+
     g = ChainGeometry()
     plant = ChainPlant([CylinderSpec(0.05, g.position_x("B"), mass_kg=0.3, mu=0.4)], geometry=g)
-    for _ in range(3000):
-        plant.advance(True)
+    serpentine_native.NATIVE = False
+    try:
+        for _ in range(3000):
+            plant.advance(True)
+    finally:
+        serpentine_native.NATIVE = True
+    assert plant._native is False
     assert isinstance(plant.world._stepper, partial)  # Chipmunk's step, not Space.step
     assert len(plant.unlock_log) >= 1  # a lock opened (its gear left the space) meanwhile
     pawls = [c for c in plant.world.space.constraints if isinstance(c, pymunk.DampedRotarySpring)]

@@ -266,7 +266,7 @@ class StateMachine(Generic[C]):
         return self._fire(t, vals, False)
 
     def step_owned(
-        self, t: float, values: dict[str, float], t_enter: float
+        self, t: float, values: dict[str, float], t_enter: float | None
     ) -> tuple[C, Event | None]:
         """:meth:`step` for a caller that built ``values`` for this call only.
 

@@ -299,7 +299,12 @@ class SerpentineGraspController:
             "t_at_limit": 0.0 if self._t_limit is None else t - self._t_limit,
         }
         self.last_values = values
-        command, event = self.machine.step(t, values)
+        # the machine's own t_state (StateMachine.step_owned: no copy of the values)
+        machine = self.machine
+        t_enter = machine._t_enter
+        if t_enter is not None:
+            values["t_state"] = t - t_enter
+        command, event = machine.step_owned(t, values, t_enter)
         if event is not None and event.guard == self.guards.a0.name:
             self.n_c += 1
             t_peak, _, angle_peak = self._peaks[0]
@@ -308,6 +313,11 @@ class SerpentineGraspController:
 
     def _links(self, t: float, angle: float, forces: Sequence[float] | None) -> int:
         if forces is None:
+            return len(self._touched)
+        # the common sample: every force finite (their sum is) and none at the contact
+        # level; then nothing below would change or raise (a huge sum that overflows
+        # takes the loop, which checks each force)
+        if math.isfinite(sum(forces)) and max(forces, default=0.0) < self.detector.contact_force_n:
             return len(self._touched)
         for i, f in enumerate(forces):
             fv = float(f)
