@@ -342,9 +342,13 @@ def test_the_motor_torque_rises_when_the_links_lock(
     free = tau[(tm > 0.4) & (tm < first_touch - 0.05)]
     assert len(free) > 50 and np.median(free) < 0.05  # closing freely: friction only
     end = meas.events[-1].t
-    last = tau[(tm > end - 0.05) & (tm <= end)]
-    # the chain wrapped: the tendon loads the motor up to A1's (or S0's) 0.35 N·m
-    assert len(last) > 5 and last.mean() > 0.3
+    # the chain wrapped: the tendon loads the motor up to A1's (or S0's) 0.35 N·m: the
+    # last three readings before the halt (≈ 6 ms at 500 polls/s; a loaded machine gaps
+    # the IQ replies by up to ~0.15 s, which left 2 in the last 0.05 s of one CI run —
+    # the torque climbs from ~0.01 within 0.15 s, so a fixed window would not do)
+    before = tm <= end
+    last, t_last = tau[before][-3:], tm[before][-3:]
+    assert len(last) == 3 and t_last[0] > end - 0.2 and last.mean() > 0.3
     t_close = float(meas.valid("m1.velocity_setpoint")[0][0])
     assert first_touch - t_close == pytest.approx(offline.contacts[0].t, abs=0.1)
     # the locks and pawls that hold at the end are sim2d's
