@@ -1,9 +1,9 @@
 """Build of the one C extension, ``sim2d._armstep`` (everything else is in pyproject.toml).
 
-It holds the C loops of the tipping twin (sim2d.arm_native) and of the serpentine
-chain (sim2d.serpentine_native). The extension is optional: without a C compiler
-the package installs without it and the twins step in Python (same results,
-slower).
+It holds the C loops of the tipping twin (sim2d.arm_native), of the serpentine
+chain (sim2d.serpentine_native) and of World.follow (sim2d.world_native). The
+extension is optional: without a C compiler the package installs without it and
+the twins step in Python (same results, slower).
 """
 
 import sys
@@ -17,7 +17,7 @@ setup(
     ext_modules=[
         Extension(
             "sim2d._armstep",
-            sources=["sim2d/_armstep.c", "sim2d/_chainstep.c"],
+            sources=["sim2d/_armstep.c", "sim2d/_chainstep.c", "sim2d/_followstep.c"],
             depends=["sim2d/_armstep.h"],
             extra_compile_args=FLAGS,
             optional=True,

@@ -1,7 +1,7 @@
 /*
  * sim2d._armstep: the twins' C loops. This file: the tipping twin's steps between two
  * motor readings (and the benchmarks' replay of a bare world); sim2d/_chainstep.c: the
- * serpentine chain's step (sim2d.serpentine_native).
+ * serpentine chain's step (sim2d.serpentine_native); sim2d/_followstep.c: World.follow.
  *
  * The same arithmetic, in the same order, as sim2d/arm_advance.py (which writes out
  * ArmPlant.step + ArmPlant.state_row, sim2d/arm_plant.py) and the contact parse of
@@ -362,6 +362,7 @@ static PyMethodDef methods[] = {
     {"advance", (PyCFunction)(void (*)(void))py_advance, METH_FASTCALL, advance_doc},
     {"replay", (PyCFunction)(void (*)(void))py_replay, METH_FASTCALL, replay_doc},
     {"chain_step", (PyCFunction)(void (*)(void))py_chain_step, METH_FASTCALL, chain_doc},
+    {"follow_steps", (PyCFunction)(void (*)(void))py_follow_steps, METH_FASTCALL, follow_doc},
     {NULL, NULL, 0, NULL},
 };
 
@@ -376,7 +377,8 @@ PyMODINIT_FUNC PyInit__armstep(void) {
     if (m == NULL) return NULL;
     if (PyModule_AddIntConstant(m, "CONTEXT_SIZE", (long)sizeof(Context)) < 0 ||
         PyModule_AddIntConstant(m, "STATE_SIZE", (long)S_SIZE) < 0 ||
-        PyModule_AddIntConstant(m, "ROW", ROW) < 0 || chain_constants(m) < 0) {
+        PyModule_AddIntConstant(m, "ROW", ROW) < 0 || chain_constants(m) < 0 ||
+        follow_constants(m) < 0) {
         Py_DECREF(m);
         return NULL;
     }

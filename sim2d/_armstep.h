@@ -1,6 +1,7 @@
 /*
  * sim2d/_armstep.h: what the C loops of sim2d._armstep share (sim2d/_armstep.c: the
- * tipping arm and the bench's replay; sim2d/_chainstep.c: the serpentine chain).
+ * tipping arm and the bench's replay; sim2d/_chainstep.c: the serpentine chain;
+ * sim2d/_followstep.c: World.follow, the dynamic twin's loop).
  */
 #ifndef SIM2D_ARMSTEP_H
 #define SIM2D_ARMSTEP_H
@@ -42,5 +43,10 @@ static inline double fmax_py(double a, double b) { return (b > a) ? b : a; }
 extern const char chain_doc[];
 PyObject *py_chain_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 int chain_constants(PyObject *module);
+
+/* sim2d/_followstep.c */
+extern const char follow_doc[];
+PyObject *py_follow_steps(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
+int follow_constants(PyObject *module);
 
 #endif

@@ -171,6 +171,8 @@ class BodyLog:
         #: Append every body's record.
         self.read = q.call
         self._ints = q.ints
+        #: the native query's (request, int array, float array) cdata, or None
+        self.handles = q.handles
 
     def clear(self) -> None:
         """Forget every record."""

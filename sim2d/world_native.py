@@ -11,7 +11,9 @@ if pymunk's private names change. :func:`follow` is
 
 from __future__ import annotations
 
+import ctypes
 import math
+import struct
 from collections.abc import Callable
 from functools import partial
 from typing import TYPE_CHECKING, Any, cast
@@ -124,10 +126,70 @@ def body_torque_setter(body: pymunk.Body) -> Callable[[float], None]:
         return set_torque
 
 
+#: The context of the C loop (sim2d/_followstep.c): 9 functions, 6 pointers, 3 ints, 2 floats.
+_FOLLOW = struct.Struct("@15P3q2d")
+_FOLLOW_FUNCTIONS = (
+    "cpSpaceStep",
+    "cpSpaceEachCachedArbiter",
+    "pmSpaceArbiterIteratorFuncBatched",
+    "cpSpaceEachBody",
+    "pmSpaceBodyGetIteratorFuncBatched",
+    "cpBodyGetPosition",
+    "cpBodyGetAngle",
+    "cpBodySetVelocity",
+    "cpBodySetAngularVelocity",
+)
+
+
+def _follow_native(world: World, body: pymunk.Body) -> tuple[Callable[..., Any], Any] | None:
+    """The C loop of :func:`follow` for ``world``: ``sim2d._armstep.follow_steps`` bound to
+    its context, and the context's buffer (keep it while calling); or ``None`` for the
+    Python loop: no extension, :data:`NATIVE_STEP` off,
+    substep hooks, a space :func:`native_stepper` would not step itself, or the
+    public batch fallback."""
+    from sim2d.arm_native import _armstep
+
+    hist = world._history
+    log_handles = world._log.handles
+    body_handles = None if hist is None else hist.bodies.handles
+    if _armstep is None or world._substep_hooks or log_handles is None:
+        return None
+    if hist is not None and body_handles is None:
+        return None
+    if not isinstance(native_stepper(world.space, own=world._own_handlers), partial):
+        return None
+    try:
+        from pymunk._chipmunk_cffi import ffi, lib
+
+        def addr(cdata: Any) -> int:
+            return int(ffi.cast("uintptr_t", cdata))
+
+        funcs = [addr(ffi.addressof(lib, f)) for f in _FOLLOW_FUNCTIONS]
+        request, ints, floats = log_handles
+        body_request = 0 if body_handles is None else addr(body_handles[0])
+        ptrs = [addr(world.space._space), addr(body._body), addr(request), addr(ints)]
+        ptrs += [addr(floats), body_request]
+    except (AttributeError, ImportError, TypeError):  # pragma: no cover - another pymunk 7
+        return None
+    cfg = world.config
+    n = cfg.substeps
+    packed = _FOLLOW.pack(*funcs, *ptrs, n, 0 if hist is None else 1, IS, cfg.dt, cfg.dt / n)
+    if _armstep.FOLLOW_CONTEXT_SIZE != len(packed):  # pragma: no cover - a stale build
+        return None
+    ctx = ctypes.create_string_buffer(packed, len(packed))
+    return partial(_armstep.follow_steps, ctypes.addressof(ctx)), ctx
+
+
 def follow(world: World, name: str, poses: FloatArray) -> None:
     """:meth:`sim2d.world.World.follow`'s loop: ``poses`` (M, 3), ``name`` a kinematic body
-    of a prepared world with the batched readout."""
+    of a prepared world with the batched readout. In C when it can
+    (``sim2d/_followstep.c``, :func:`_follow_native`): the same calls in the same order."""
     body = world.bodies[name]
+    native = _follow_native(world, body) if len(poses) else None
+    if native is not None:
+        _follow_in_c(world, native[0], poses)
+        del native  # the context lived through the call
+        return
     tx, ty, tth = poses[:, 0].tolist(), poses[:, 1].tolist(), poses[:, 2].tolist()
     n = world.config.substeps
     dt = world.config.dt
@@ -159,3 +221,22 @@ def follow(world: World, name: str, poses: FloatArray) -> None:
         world._start, world._last_start, world._parsed = start, last, False
         world.steps += len(tx)
         world.time = world.steps * dt
+
+
+def _follow_in_c(world: World, native: Callable[..., Any], poses: FloatArray) -> None:
+    """:func:`follow` through the C loop; the world's bookkeeping as the Python loop's."""
+    import numpy as np
+
+    tx, ty, tth = (np.ascontiguousarray(poses[:, k], dtype=np.float64) for k in range(3))
+    m = len(tx)
+    hist = world._history
+    offsets = np.zeros(m, dtype=np.int64)
+    lasts = np.zeros(m, dtype=np.int64)
+    out = (int(offsets.ctypes.data), int(lasts.ctypes.data)) if hist is not None else (0, 0)
+    start, last = native(int(tx.ctypes.data), int(ty.ctypes.data), int(tth.ctypes.data), m, *out)
+    if hist is not None:
+        hist.offsets.extend(offsets.tolist())
+        hist.last_substep.extend(lasts.tolist())
+    world._start, world._last_start, world._parsed = start, last, False
+    world.steps += m
+    world.time = world.steps * world.config.dt

@@ -103,3 +103,55 @@ def test_native_stepper_steps_a_new_space() -> None:
     step = native_stepper(space, own=set())
     step(1e-3)
     assert body.velocity.y < 0.0  # it falls: the C step ran
+
+
+def _hookless(substeps: int) -> World:
+    w = World(SimConfig(dt=1e-3, substeps=substeps))
+    w.add_table()
+    w.add_object(PlanarObject(Polygon.box(0.06, 0.2), mass=0.3), pose=(0.0, 0.0, 0.0))
+    w.add_kinematic("ee", circles=[(-0.032, 0.1), (0.032, 0.12)], radius=0.002)
+    w.set_mu("object", "ee/0", 0.5)
+    w.set_mu("object", "ee/1", 0.3)
+    w.set_mu("object", "table", 0.6)
+    return w
+
+
+def _squeeze(n: int) -> np.ndarray:
+    """The fingers close on the box (x), then lift and tilt it."""
+    k = np.arange(1, n + 1, dtype=np.float64)
+    lift = np.maximum(0.0, k - 150.0)
+    return np.column_stack([np.minimum(k, 150.0) * 2e-6, 4e-5 * lift, 3e-4 * lift])
+
+
+@pytest.mark.parametrize("history", [True, False])
+@pytest.mark.parametrize("substeps", [1, 4])
+def test_follow_in_c_is_the_python_loop(
+    substeps: int, history: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    poses = _squeeze(500)
+    py, c = _hookless(substeps), _hookless(substeps)
+    if history:
+        py.record_history()
+        c.record_history()
+    used: list[int] = []
+    real = world_native._follow_in_c
+    monkeypatch.setattr(world_native, "_follow_in_c", lambda *a: used.append(1) or real(*a))
+    c.follow("ee", poses[:320])
+    c.follow("ee", poses[320:])  # two calls: the bookkeeping carries over
+    assert used == [1, 1]
+    monkeypatch.setattr(world_native, "_follow_native", lambda *a: None)
+    py.follow("ee", poses[:320])
+    py.follow("ee", poses[320:])
+    assert c.steps == py.steps == 500 and c.time == py.time
+    for name in ("object", "ee"):
+        assert np.array_equal(c.pose(name), py.pose(name))
+    last_c = [(r.a, r.b, *r.force, *r.point, *r.normal) for r in c.contacts()]
+    last_py = [(r.a, r.b, *r.force, *r.point, *r.normal) for r in py.contacts()]
+    assert last_c == last_py and len(last_c) >= 2  # both fingers or a finger and the table
+    if history:
+        for name in ("object", "ee"):
+            assert np.array_equal(c.pose_history(name), py.pose_history(name))
+        a, b = c.contact_history("object"), py.contact_history("object")
+        assert a.keys() == b.keys()
+        for k in a:
+            assert np.array_equal(a[k], b[k], equal_nan=True)
