@@ -283,19 +283,13 @@ def bare_loop(
         [(b, (f[0], f[1]), f[2]) for b, f in zip(dyn, fs, strict=True) if f != (0.0, 0.0, 0.0)]
         for fs in cap.forces
     ]
-    if cap.changes:  # constraints added / removed before substep k, in the twin's order
+    if cap.changes or any(forces):
         items: list[list[Any]] = [[] for _ in changes]
-        for k, add, i in cap.changes:
+        for k, add, i in cap.changes:  # constraints added / removed before substep k
             items[k].append((space.add if add else space.remove, joints[i]))
         for k, (ch, fo) in enumerate(zip(changes, forces, strict=True)):
             items[k] += [*ch, *((b, f, t, True) for b, f, t in fo)]
-        return _bare_changes(space, bodies, items, cap, readout, native)
-    if any(forces):
-        both: list[list[Any]] = [
-            [*ch, *((b, f, t, True) for b, f, t in fo)]
-            for ch, fo in zip(changes, forces, strict=True)
-        ]
-        return _bare_forces(space, bodies, both, cap, readout, native)
+        return _bare_items(space, bodies, items, cap, readout, native)
     h = cap.h
     step = _stepper(space, native)
     if readout:
@@ -335,7 +329,7 @@ def _stepper(space: pymunk.Space, native: bool) -> Callable[[float], None]:
     return partial(lib.cpSpaceStep, space._space)
 
 
-def _bare_forces(
+def _bare_items(
     space: pymunk.Space,
     bodies: list[pymunk.Body],
     changes: list[Any],
@@ -343,45 +337,11 @@ def _bare_forces(
     readout: bool,
     native: bool,
 ) -> tuple[float, list[pymunk.Body]]:
-    """:func:`bare_loop` for a world whose dynamic bodies get forces every substep."""
-    h = cap.h
-    step = _stepper(space, native)
-    log = None
-    if readout:
-        from sim2d.world_log import ArbiterLog
+    """:func:`bare_loop` for a world whose dynamic bodies get forces every substep or
+    whose constraints change during the run.
 
-        log = ArbiterLog(space)
-    per_step = cap.substeps
-    t0 = time.perf_counter()
-    for k, ch in enumerate(changes):
-        for item in ch:
-            if len(item) == 4:
-                item[0].force = item[1]
-                item[0].torque = item[2]
-            else:
-                item[0].velocity = item[1]
-                item[0].angular_velocity = item[2]
-        step(h)
-        if log is not None:
-            log.read()
-            if (k + 1) % per_step == 0:
-                log.lists()
-                log.clear()
-    return time.perf_counter() - t0, bodies
-
-
-def _bare_changes(
-    space: pymunk.Space,
-    bodies: list[pymunk.Body],
-    changes: list[Any],
-    cap: Capture,
-    readout: bool,
-    native: bool,
-) -> tuple[float, list[pymunk.Body]]:
-    """:func:`_bare_forces` for a world whose constraints change during the run.
-
-    Items of a substep: ``(space.add or space.remove, constraint)``, ``(body,
-    force, torque, True)`` or ``(body, velocity, angular velocity)``.
+    Items of a substep: ``(body, force, torque, True)``, ``(body, velocity, angular
+    velocity)`` or ``(space.add or space.remove, constraint)``.
     """
     h = cap.h
     step = _stepper(space, native)

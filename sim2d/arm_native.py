@@ -27,7 +27,7 @@ import ctypes
 import itertools
 import math
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import partial
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
@@ -157,14 +157,14 @@ def _address(ffi: Any, cdata: Any) -> int:
 class NativeArm:
     """A plant's C stepping (module docstring); made by :func:`native_arm`."""
 
-    def __init__(self, plant: ArmPlant, context: bytes) -> None:
+    def __init__(self, plant: ArmPlant, context: bytes, step: Callable[..., int]) -> None:
+        """``step``: the extension's ``advance``; ``context`` packed for ``plant``."""
         self.plant = plant
         self._context = ctypes.create_string_buffer(context, len(context))
         self._state = (ctypes.c_double * S_SIZE)()
         self._ctx_addr = ctypes.addressof(self._context)
         self._st_addr = ctypes.addressof(self._state)
-        assert _armstep is not None  # native_arm checked it
-        self._call = partial(_armstep.advance, self._ctx_addr, self._st_addr)
+        self._call = partial(step, self._ctx_addr, self._st_addr)
 
     def advance(
         self,
@@ -274,4 +274,4 @@ def native_arm(plant: ArmPlant) -> NativeArm | None:
         return None
     if not all(math.isfinite(v) for v in floats):  # pragma: no cover - checked upstream
         return None
-    return NativeArm(plant, context)
+    return NativeArm(plant, context, _armstep.advance)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import ctypes
 import math
 import struct
+from collections.abc import Callable
 from functools import partial
 from typing import TYPE_CHECKING, Any
 
@@ -36,6 +37,7 @@ from sim2d.world_native import native_stepper
 
 if TYPE_CHECKING:
     from sim2d.serpentine_chain import ChainPlant, RawStep
+    from sim2d.serpentine_world import BatchedWorld
 
 #: Whether :func:`chain_native` may use the C step (False: always Python).
 NATIVE = True
@@ -76,27 +78,31 @@ def _address(ffi: Any, cdata: Any) -> int:
 class ChainNative:
     """A chain plant's C step (module docstring); made by :func:`chain_native`."""
 
-    def __init__(self, plant: ChainPlant, head: bytes, tables: bytes, push_bodies: Any) -> None:
-        from sim2d.serpentine_world import BatchedWorld
-
-        self.plant = plant
+    def __init__(
+        self,
+        plant: ChainPlant,
+        world: BatchedWorld,
+        packed: tuple[bytes, bytes],
+        push_bodies: Callable[[Any], int],
+        step: Callable[..., Any],
+    ) -> None:
+        """``world`` is ``plant``'s; ``packed`` the context's head and tables;
+        ``push_bodies`` a body's address; ``step`` the extension's ``chain_step``."""
         from sim2d.serpentine_chain import RawStep
 
-        assert isinstance(plant.world, BatchedWorld)  # chain_native checked it
-        self._world = plant.world
-        self._raw = RawStep
+        self.plant, self._world, self._raw = plant, world, RawStep
         size = _HEAD.size + _TABLES.size + _PUSH.size
-        self._ctx = ctypes.create_string_buffer(head + tables, size)
+        self._ctx = ctypes.create_string_buffer(packed[0] + packed[1], size)
         self._state = (ctypes.c_double * C_SIZE)()
         self._push_bodies = push_bodies
-        assert _armstep is not None  # chain_native checked it
         ctx, st = ctypes.addressof(self._ctx), ctypes.addressof(self._state)
-        self._call = partial(_armstep.chain_step, ctx, st, math.hypot)
-        self._rows: np.ndarray | None = None  # the body rows' recording (record_bodies)
+        self._call = partial(step, ctx, st, math.hypot)
+        n = plant.geometry.n_links
+        self._n, self._width = n, 4 * (n + len(plant.objects))
+        # the body rows' recording (record_bodies); _rows_at None: not recording
+        self._rows = np.empty((0, self._width))
         self._rows_at: int | None = None
         self._rows_cap = 0
-        n, m = plant.geometry.n_links, len(plant.objects)
-        self._n, self._m = n, m
         self._levers = struct.Struct(f"@{n}d")
         self.set_pushes()
         self.set_locks()
@@ -115,12 +121,11 @@ class ChainNative:
     def record_bodies(self, capacity: int = 4096) -> None:
         """From the next step on, also append each step's ``RawStep.bodies`` to an array
         (read it with :meth:`body_rows`); the recorder of ``simulate_grasp`` uses it."""
-        self._rows = np.empty((max(1, int(capacity)), 4 * (self._n + self._m)))
+        self._rows = np.empty((max(1, int(capacity)), self._width))
         self._rows_at, self._rows_cap = int(self._rows.ctypes.data), len(self._rows)
         self._state[C_ROWS_N] = 0.0
 
     def _grow_rows(self) -> None:
-        assert self._rows is not None
         bigger = np.empty((2 * len(self._rows), self._rows.shape[1]))
         bigger[: len(self._rows)] = self._rows
         self._rows = bigger
@@ -128,7 +133,7 @@ class ChainNative:
 
     def body_rows(self) -> np.ndarray:
         """The recorded body rows (steps, 4 × bodies) since :meth:`record_bodies` (a view)."""
-        if self._rows is None:
+        if self._rows_at is None:
             raise ValueError("record_bodies() was not called")
         return self._rows[: int(self._state[C_ROWS_N])]
 
@@ -161,7 +166,7 @@ class ChainNative:
         w = self._world
         w.time = (w.steps + 1) * w.config.dt
         w.steps += 1
-        w._ints = w._sums = None  # the query's records are in its buffer (_records_pending)
+        w._records_pending()  # the query's records are in its buffer
         if release:  # the levers live here; the plant reads them to open the lock
             self.sync_levers()
             p._open_locks()
@@ -236,4 +241,4 @@ def chain_native(plant: ChainPlant) -> ChainNative | None:
     def push_body(body: Any) -> int:
         return _address(ffi, body._body)
 
-    return ChainNative(plant, head, tables, push_body)
+    return ChainNative(plant, w, (head, tables), push_body, _armstep.chain_step)

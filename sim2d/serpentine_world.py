@@ -37,7 +37,7 @@ import pymunk
 import pymunk.batch as batch
 
 from sim2d.world import ContactReading, SimConfig, SimError, World
-from sim2d.world_log import ARBITER_FIELDS, ArbiterLog, _Query
+from sim2d.world_log import ARBITER_FIELDS, ArbiterLog, body_query
 from sim2d.world_native import native_stepper
 
 _AF = batch.ArbiterFields
@@ -210,14 +210,7 @@ class BodyReader:
         self._ids: list[int] = []
         self._rows: list[int] = []
         self._buf = batch.Buffer()
-        q = _Query(  # pymunk's body query with one reused request
-            space,
-            self._buf,
-            fields=BODY_FIELDS,
-            each="cpSpaceEachBody",
-            iterator="pmSpaceBodyGetIteratorFuncBatched",
-            public=batch.get_space_bodies,
-        )
+        q = body_query(space, self._buf, BODY_FIELDS)
         self._query, self._lists = q.call, q.lists
 
     def read(self) -> list[float]:

@@ -155,19 +155,24 @@ class ArbiterLog:
         return ints, floats
 
 
+def body_query(space: pymunk.Space, buffer: batch.Buffer, fields: Any) -> _Query:
+    """pymunk's body query of ``fields`` into ``buffer``, with one reused request."""
+    return _Query(
+        space,
+        buffer,
+        fields=fields,
+        each="cpSpaceEachBody",
+        iterator="pmSpaceBodyGetIteratorFuncBatched",
+        public=batch.get_space_bodies,
+    )
+
+
 class BodyLog:
     """Angle and origin of every body of a space, one record per body per :meth:`read`."""
 
     def __init__(self, space: pymunk.Space) -> None:
         self.buffer = batch.Buffer()
-        q = _Query(
-            space,
-            self.buffer,
-            fields=BODY_FIELDS,
-            each="cpSpaceEachBody",
-            iterator="pmSpaceBodyGetIteratorFuncBatched",
-            public=batch.get_space_bodies,
-        )
+        q = body_query(space, self.buffer, BODY_FIELDS)
         #: Append every body's record.
         self.read = q.call
         self._ints = q.ints

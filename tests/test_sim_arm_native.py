@@ -9,7 +9,6 @@ checked against ``ArmPlant.step`` in tests/test_sim_arm_advance.py).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
 from typing import Any
 
@@ -21,18 +20,14 @@ from sim2d.arm_advance import advance
 from sim2d.arm_native import RowBuffer, native_arm
 from sim2d.arm_plant import ArmPlant, TorqueSensing
 from sim2d.tipping import SIM_CONFIG, simulate
-from sim2d.tipping_scene import PickScene, pick_scene
+from sim2d.tipping_scene import PickScene
 from sim2d.world import SimConfig
-from twin.geometry import PlanarObject, Polygon
-from twin.quasistatic import plan_pick
 
 
-@pytest.fixture(scope="module")
-def scene() -> PickScene:
-    obj = PlanarObject(Polygon.box(0.06, 0.2), mass=0.3)
-    r_y = 0.075 + math.sqrt(0.09**2 - 0.06**2)
-    plan = plan_pick(obj, q=(-0.03, 0.075), r=(0.03, r_y), delta=0.09, mu=0.5, lift_height=0.02)
-    return pick_scene(plan)
+@pytest.fixture
+def scene(box_scene: PickScene) -> PickScene:
+    """The box pick of tests/conftest.py."""
+    return box_scene
 
 
 @pytest.fixture
@@ -50,19 +45,6 @@ def test_the_extension_is_built() -> None:
     assert arm_native._armstep.STATE_SIZE == arm_native.S_SIZE
 
 
-def _runs(scene: PickScene) -> list[tuple[tuple[float, float], int]]:
-    """The rigid pick's commanded rates over 2.5 s as runs of ≤ 7 equal steps."""
-    tr = simulate(scene, arm="rigid", max_time_s=2.5).trajectory
-    cmd = list(zip(tr["m1.velocity"][1:].tolist(), tr["m2.velocity"][1:].tolist(), strict=True))
-    runs: list[tuple[tuple[float, float], int]] = []
-    for c in cmd:
-        if runs and runs[-1][0] == c and runs[-1][1] < 7:
-            runs[-1] = (c, runs[-1][1] + 1)
-        else:
-            runs.append((c, 1))
-    return runs
-
-
 def _same_state(a: ArmPlant, b: ArmPlant) -> None:
     for attr in ("theta", "command", "rates", "load_torques", "filtered", "finger_forces"):
         assert np.array_equal(getattr(a, attr), getattr(b, attr)), attr
@@ -74,14 +56,16 @@ def _same_state(a: ArmPlant, b: ArmPlant) -> None:
 
 
 @pytest.mark.parametrize("arm", ["servo", "rigid"])
-def test_native_advance_is_the_python_loop(scene: PickScene, arm: str) -> None:
+def test_native_advance_is_the_python_loop(
+    scene: PickScene, arm: str, box_rate_runs: list[tuple[tuple[float, float], int]]
+) -> None:
     ref = ArmPlant(scene.layout, config=SIM_CONFIG, filter_time_s=0.01, arm=arm)  # type: ignore[arg-type]
     new = ArmPlant(scene.layout, config=SIM_CONFIG, filter_time_s=0.01, arm=arm)  # type: ignore[arg-type]
     native = native_arm(new)
     assert native is not None
     want: list[tuple[float, ...]] = []
     rows = RowBuffer(capacity=8)  # grows many times
-    for i, (rates, n) in enumerate(_runs(scene)):
+    for i, (rates, n) in enumerate(box_rate_runs):
         advance(ref, rates, n, want, fell_below=-0.5)
         assert native.advance(rates, n, rows, fell_below=-0.5) == n
         if i % 97 == 0:
