@@ -342,13 +342,13 @@ def test_the_motor_torque_rises_when_the_links_lock(
     free = tau[(tm > 0.4) & (tm < first_touch - 0.05)]
     assert len(free) > 50 and np.median(free) < 0.05  # closing freely: friction only
     end = meas.events[-1].t
-    # the chain wrapped: the tendon loads the motor up to A1's (or S0's) 0.35 N·m: the
-    # last three readings before the halt (≈ 6 ms at 500 polls/s; a loaded machine gaps
-    # the IQ replies by up to ~0.15 s, which left 2 in the last 0.05 s of one CI run —
-    # the torque climbs from ~0.01 within 0.15 s, so a fixed window would not do)
-    before = tm <= end
-    last, t_last = tau[before][-3:], tm[before][-3:]
-    assert len(last) == 3 and t_last[0] > end - 0.2 and last.mean() > 0.3
+    # the chain wrapped: the tendon loads the motor up to A1's (or S0's) 0.35 N·m. The
+    # torque climbs from ~0.01 within 0.15 s before the halt, and a loaded machine gaps
+    # the IQ replies by up to ~0.15 s (CI runs left 2 readings in the last 0.05 s, and
+    # last three readings of 0.19, 0.17, 0.48 around a 65 ms gap): the highest of the
+    # readings in the last 0.2 s (each ±20 %, §4.2.1) reaches the level
+    last = tau[(tm > end - 0.2) & (tm <= end)]
+    assert len(last) >= 3 and last.max() > 0.3
     t_close = float(meas.valid("m1.velocity_setpoint")[0][0])
     assert first_touch - t_close == pytest.approx(offline.contacts[0].t, abs=0.1)
     # the locks and pawls that hold at the end are sim2d's
@@ -393,7 +393,8 @@ def test_fsm_serpentine_runs_the_machine_on_devices(
         twin.start()
         code = main(["record", "--device", f"iq:{iq.port}", "--device", f"ir:{board.port}",
                      "--fsm", "serpentine", "--object", SCENE.object_name, "--rate", "500",
-                     "--duration", f"{end.t + 0.8:.2f}", "--out", str(out), "--json"])  # fmt: skip
+                     "--duration", f"{end.t + 1.8:.2f}", "--out", str(out), "--json"])  # fmt: skip
+        # (1.8 s: room for S0, 1 s at the limit, when a loaded host hides an unlock)
         cap = capsys.readouterr()
     finally:
         board.stop()
