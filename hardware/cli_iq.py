@@ -22,6 +22,8 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import Any
 
+from twin.realtime import frozen_gc
+
 SCENARIOS = ("pick", "dynamic", "serpentine")
 
 
@@ -74,6 +76,7 @@ def register_emulate(sub: Any) -> None:
     p.set_defaults(func=run_emulate)
 
 
+@frozen_gc()  # a real-time server: no full collection over the heap (twin.realtime)
 def run_emulate(args: argparse.Namespace) -> int:
     """Start the scenario's emulators, print the JSON line, serve until told to stop."""
     from hardware.iq_emulator import Faults, SensorNoise, emulate

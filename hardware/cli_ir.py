@@ -18,6 +18,7 @@ from typing import Any
 
 from twin.commands import CommandResult
 from twin.commands._args import float_list as _floats
+from twin.realtime import frozen_gc
 
 
 def register_emulate(sub: Any) -> None:
@@ -98,6 +99,7 @@ def register_emulate(sub: Any) -> None:
     p.set_defaults(func=run_emulate)
 
 
+@frozen_gc()  # a real-time server: no full collection over the heap (twin.realtime)
 def run_emulate(args: argparse.Namespace) -> CommandResult:
     """Run ``twin emulate ir``."""
     from hardware.ir_emulator import EmulatorError, FaultConfig, IRBoardEmulator

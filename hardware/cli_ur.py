@@ -22,6 +22,8 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import Any
 
+from twin.realtime import frozen_gc
+
 SCENARIOS = ("dynamic",)
 
 
@@ -92,6 +94,7 @@ def register_emulate(sub: Any) -> None:
     p.set_defaults(func=run_emulate)
 
 
+@frozen_gc()  # a real-time server: no full collection over the heap (twin.realtime)
 def run_emulate(args: argparse.Namespace) -> int:
     """Plan the pick, start the server, print the JSON line, serve until told to stop."""
     from hardware.ur_emulator import UrEmulator, UrEmulatorConfig, dynamic_scenario, listen

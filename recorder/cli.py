@@ -17,6 +17,7 @@ from types import FrameType
 from typing import Any
 
 from twin.commands import CommandResult
+from twin.realtime import frozen_gc
 
 
 def register(sub: Any) -> None:
@@ -276,6 +277,7 @@ def _result(summary: Any, data: dict[str, Any], out: Path) -> CommandResult:
     return CommandResult(data=data, text="\n".join(lines), exit_code=0 if summary.finished else 1)
 
 
+@frozen_gc()  # a real-time recording: no full collection over the heap (twin.realtime)
 def run_record(args: argparse.Namespace) -> CommandResult:
     """Run ``twin record``."""
     source = _check_record(args)

@@ -15,6 +15,10 @@ stalled``, ``stalled → recording`` with the gap) and a ``foxglove.Log`` line.
 A write error is logged (logger ``recorder``) and counted, and recording goes
 on with what can be written; ``strict=True`` (tests) makes :meth:`stop` raise.
 
+From :meth:`LiveRecorder.start` to :meth:`LiveRecorder.stop` the heap alive
+at the start is frozen out of the garbage collector (:mod:`twin.realtime`), so
+a full collection over a big caller's heap cannot stamp samples late.
+
 The producer side (per-stream state, the non-blocking push, the pulling
 thread) is in :mod:`recorder.live_streams`; this module holds the recorder and
 its writer thread.
@@ -39,6 +43,7 @@ from recorder.samples import Sample as Sample
 from recorder.samples import StreamStats as StreamStats
 from recorder.schemas import RECORDER_EVENTS_TOPIC, TrialFileError, encode_json
 from recorder.writer import DEFAULT_CHUNK_SIZE, STATS_METADATA, TrialWriter
+from twin.realtime import GC_FREEZE
 from twin.trial import Event, TrialSpec
 
 log = logging.getLogger("recorder")
@@ -109,6 +114,7 @@ class LiveRecorder:
         self._started_mono = 0.0
         self._stopped_mono = 0.0
         self._finished = False
+        self._gc_frozen = False  # holds twin.realtime.GC_FREEZE from start() to stop()
 
     # -- configuration -------------------------------------------------------------------
 
@@ -148,6 +154,8 @@ class LiveRecorder:
         """Start the writer thread and one thread per iterable stream."""
         if self._thread is not None:
             raise TrialFileError("recorder already started")
+        GC_FREEZE.acquire()  # no full collection over the caller's heap while recording
+        self._gc_frozen = True
         self._started_mono = time.monotonic()
         now = time.monotonic_ns()
         for st in self._streams.values():
@@ -219,6 +227,9 @@ class LiveRecorder:
                 st.thread.join(max(0.0, deadline - time.monotonic()))
         self._writer_done.set()
         self._thread.join()  # the writer always ends once the queues are written
+        if self._gc_frozen:
+            self._gc_frozen = False
+            GC_FREEZE.release()
         self._stopped_mono = self._stopped_mono or time.monotonic()
         summary = RecordingSummary(
             path=self.path,

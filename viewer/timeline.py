@@ -10,7 +10,6 @@ time from the data alone, so scrubbing back and forth is exact.
 
 from __future__ import annotations
 
-import gc
 import math
 import threading
 import time
@@ -19,6 +18,7 @@ from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 
 from twin.errors import TwinInputError
+from twin.realtime import GC_FREEZE
 
 Listener = Callable[[float], None]
 
@@ -303,7 +303,8 @@ class TimelineGui:
     ``frames`` / ``late_frames`` count the frames drawn while playing and the
     slots without an on-time frame (:class:`PlaybackStats`). With ``freeze_gc``
     the objects alive when playback starts are moved out of the garbage
-    collector's generations (:func:`gc.freeze`) until it stops, so a full
+    collector's generations (:func:`gc.freeze`, counted by
+    :data:`twin.realtime.GC_FREEZE`) until it stops, so a full
     collection (25-40 ms over a studio's heap, measured) cannot stall a frame.
     """
 
@@ -323,6 +324,7 @@ class TimelineGui:
         self.timeline = tl = timeline
         self.fps = fps
         self.freeze_gc = freeze_gc
+        self._frozen = False  # holds twin.realtime.GC_FREEZE
         gui = server.gui
         self._updating = False
         self._slider_at = -math.inf
@@ -440,12 +442,12 @@ class TimelineGui:
             self._updating = False
 
     def _started(self) -> None:
-        if self.freeze_gc:
-            gc.freeze()
+        if self.freeze_gc and not self._frozen:
+            GC_FREEZE.acquire()
+            self._frozen = True
 
     def _stopped(self) -> None:
-        if self.freeze_gc:
-            gc.unfreeze()
+        self._thaw()
         self._slider_at = -math.inf
         self._reflect(self.timeline.t)
         if self.play.value:
@@ -459,5 +461,10 @@ class TimelineGui:
         """Stop the playback thread (and undo its gc freeze if it was playing)."""
         self._stop.set()
         self._thread.join(timeout=1.0)
-        if self.freeze_gc and self.playback.scheduler.running and not self._thread.is_alive():
-            gc.unfreeze()
+        if not self._thread.is_alive():
+            self._thaw()
+
+    def _thaw(self) -> None:
+        if self._frozen:
+            self._frozen = False
+            GC_FREEZE.release()

@@ -1,0 +1,87 @@
+"""twin.realtime: the counted gc.freeze that real-time loops (recording, emulators,
+playback) hold, so a full collection over a big heap cannot stamp their samples late."""
+
+from __future__ import annotations
+
+import gc
+import io
+import json
+import time
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import pytest
+
+from twin.cli import main
+from twin.realtime import GC_FREEZE, GcFreeze, frozen_gc
+
+
+def test_the_first_holder_freezes_and_the_last_unfreezes() -> None:
+    assert gc.get_freeze_count() == 0 and GC_FREEZE.holders == 0
+    counter = GcFreeze()
+    keep = [object() for _ in range(1000)]  # alive now: frozen by the first acquire
+    counter.acquire()
+    frozen = gc.get_freeze_count()
+    assert frozen >= len(keep)
+    with frozen_gc(counter):  # a second holder neither re-freezes nor thaws
+        assert counter.holders == 2 and gc.get_freeze_count() == frozen
+    assert counter.holders == 1 and gc.get_freeze_count() == frozen
+    counter.release()
+    assert counter.holders == 0 and gc.get_freeze_count() == 0
+    with pytest.raises(RuntimeError, match="without a matching acquire"):
+        counter.release()
+
+
+def test_a_frozen_heap_is_not_walked_by_a_full_collection() -> None:
+    """The point of it: a full collection's time follows the unfrozen heap only."""
+
+    def full_collection_s() -> float:
+        best = float("inf")
+        for _ in range(3):
+            t0 = time.perf_counter()
+            gc.collect()
+            best = min(best, time.perf_counter() - t0)
+        return best
+
+    heap = [[i] for i in range(1_000_000)]  # a million tracked lists
+    walked = full_collection_s()
+    with frozen_gc():
+        skipped = full_collection_s()
+    del heap
+    assert skipped < walked / 5, (skipped, walked)
+
+
+def test_an_exception_in_the_block_still_thaws() -> None:
+    with pytest.raises(ValueError), frozen_gc():
+        assert GC_FREEZE.holders == 1
+        raise ValueError("inside")
+    assert GC_FREEZE.holders == 0 and gc.get_freeze_count() == 0
+
+
+def test_twin_record_holds_the_freeze_while_it_records(tmp_path: Path) -> None:
+    seen: list[int] = []
+    gc.callbacks.append(lambda phase, info: seen.append(GC_FREEZE.holders))
+    try:
+        out, err = io.StringIO(), io.StringIO()
+        with redirect_stdout(out), redirect_stderr(err):
+            code = main(["record", "--synthetic", "pick", "--out", str(tmp_path / "t.mcap"),
+                         "--duration", "0.5", "--json"])  # fmt: skip
+    finally:
+        gc.callbacks.pop()
+    assert code == 0, err.getvalue()
+    assert json.loads(out.getvalue())["finished"] is True
+    assert max(seen) >= 1  # the collections while it recorded ran over a frozen heap
+    assert GC_FREEZE.holders == 0 and gc.get_freeze_count() == 0  # and it thawed after
+
+
+def test_the_live_recorder_holds_the_freeze_from_start_to_stop(tmp_path: Path) -> None:
+    from recorder.live import LiveRecorder
+    from recorder.synthetic import synthetic_spec
+
+    rec = LiveRecorder(tmp_path / "t.mcap", spec=synthetic_spec("pick", seed=0))
+    rec.add_stream("x")
+    assert GC_FREEZE.holders == 0
+    rec.start()
+    assert GC_FREEZE.holders == 1 and gc.get_freeze_count() > 0
+    summary = rec.stop()
+    assert summary.finished and GC_FREEZE.holders == 0 and gc.get_freeze_count() == 0
