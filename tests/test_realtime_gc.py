@@ -6,7 +6,7 @@ from __future__ import annotations
 import gc
 import io
 import json
-import time
+import weakref
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
@@ -32,23 +32,30 @@ def test_the_first_holder_freezes_and_the_last_unfreezes() -> None:
         counter.release()
 
 
-def test_a_frozen_heap_is_not_walked_by_a_full_collection() -> None:
-    """The point of it: a full collection's time follows the unfrozen heap only."""
+def test_a_full_collection_does_not_walk_the_frozen_heap() -> None:
+    """The point of it, shown without a clock: garbage that was alive at the freeze (a
+    reference cycle) is not even looked at by a full collection until the heap thaws."""
 
-    def full_collection_s() -> float:
-        best = float("inf")
-        for _ in range(3):
-            t0 = time.perf_counter()
-            gc.collect()
-            best = min(best, time.perf_counter() - t0)
-        return best
+    class Node:
+        other: object = None
 
-    heap = [[i] for i in range(1_000_000)]  # a million tracked lists
-    walked = full_collection_s()
-    with frozen_gc():
-        skipped = full_collection_s()
-    del heap
-    assert skipped < walked / 5, (skipped, walked)
+    counter = GcFreeze()
+    a, b = Node(), Node()
+    a.other, b.other = b, a  # a cycle: only the collector can free it
+    gone = weakref.ref(a)
+    counter.acquire()
+    del a, b
+    gc.collect()
+    assert gone() is not None  # frozen: not walked, so not freed
+    late = Node()
+    late.other = late  # made after the freeze: collected as usual
+    late_gone = weakref.ref(late)
+    del late
+    gc.collect()
+    assert late_gone() is None
+    counter.release()
+    gc.collect()
+    assert gone() is None  # thawed: the next full collection frees it
 
 
 def test_an_exception_in_the_block_still_thaws() -> None:
