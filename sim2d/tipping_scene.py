@@ -29,6 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from sim2d.arm_plant import SAMPLE_PERIOD_S, Layout, TippingSimError, check_positive
+from sim2d.tipping_place import offset_place_guards
 from twin.arm import ArmGeometry
 from twin.fsm import Condition, Guard
 from twin.geometry import FloatArray, rot2
@@ -449,6 +450,11 @@ def place_levels(scene: PickScene) -> tuple[float, float, float]:
     return band, star + PLACE_GATE_RAD, a1
 
 
+import os
+
+_M = float(os.environ.get("PM", "0.25"))
+
+
 def sim_place_config(scene: PickScene) -> PlaceConfig:
     """The place machine (Fig. 4.11, the pick reversed) calibrated to ``scene``.
 
@@ -483,12 +489,16 @@ def sim_place_config(scene: PickScene) -> PlaceConfig:
         Condition("tau_excess_mean", "==", 0.0, band),
         Condition("theta_m1", "<=", gate),
     )
+    landed = _g("E0", "", Condition("theta_m1", "<=", 0.0))
+    star = theta_star(scene)
+    if scene.pivot_offset_m != 0.0 and star is not None:  # θ_M1 is not the object's angle
+        b0, landed = offset_place_guards(scene, star, lv.balance_nm, _M)
     return PlaceConfig(
         d0bar=_g("D0bar", "", Condition("tau_excess", ">", -0.5 * scene.lifted_moment_nm)),
         b0=b0,
         a1=_g("A1", "4.2.2", Condition("tau_m2", ">", a1), Condition("theta_m1", ">", tol)),
         d0=_g("D0", "4.2.6", Condition("tau_m2", "<", 0.25 * lv.contact_nm)),
-        b0_landed=_g("E0", "", Condition("theta_m1", "<=", 0.0)),
+        b0_landed=landed,
         dwell_s={"touchdown": 0.1, "tip_back_1": PLACE_MEAN_WINDOW * SAMPLE_PERIOD_S},
         arming={"regrasp_cw": ARM_AFTER_SWING},
         actions=sim_actions(scene),

@@ -182,7 +182,11 @@ def test_browser_moving_a_contact_in_lesson_3_changes_the_labels(app: TeachApp) 
             c2.fill("0")
             c2.press("Enter")
             deadline = time.monotonic() + 15
-            while time.monotonic() < deadline and app.state.handle("C2")[0] != 0.0:
+            # the input's callback (viser's thread) moves the handle, then redraws the labels
+            while time.monotonic() < deadline and (
+                app.state.handle("C2")[0] != 0.0
+                or getattr(app.view.labels.plus, "shape", None) == before.shape
+            ):
                 time.sleep(0.05)
             np.testing.assert_allclose(app.state.handle("C2"), [0.0, 0.08])  # snapped to the top
             after = app.view.labels.plus
