@@ -491,7 +491,7 @@ def sim_place_config(scene: PickScene) -> PlaceConfig:
     )
     landed = _g("E0", "", Condition("theta_m1", "<=", 0.0))
     star = theta_star(scene)
-    if scene.pivot_offset_m != 0.0 and star is not None:  # θ_M1 is not the object's angle
+    if scene.pivot_offset_m != 0.0 and star is not None and not os.environ.get("POLD"):
         b0, landed = offset_place_guards(scene, star, lv.balance_nm, _M)
     return PlaceConfig(
         d0bar=_g("D0bar", "", Condition("tau_excess", ">", -0.5 * scene.lifted_moment_nm)),

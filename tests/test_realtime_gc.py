@@ -19,13 +19,14 @@ from twin.realtime import GC_FREEZE, GcFreeze, frozen_gc
 def test_the_first_holder_freezes_and_the_last_unfreezes() -> None:
     assert gc.get_freeze_count() == 0 and GC_FREEZE.holders == 0
     counter = GcFreeze()
-    keep = [object() for _ in range(1000)]  # alive now: frozen by the first acquire
+    keep = [[] for _ in range(1000)]  # tracked lists, alive now: frozen by the first acquire
     counter.acquire()
     frozen = gc.get_freeze_count()
     assert frozen >= len(keep)
-    with frozen_gc(counter):  # a second holder neither re-freezes nor thaws
-        assert counter.holders == 2 and gc.get_freeze_count() == frozen
-    assert counter.holders == 1 and gc.get_freeze_count() == frozen
+    more = [[] for _ in range(1000)]  # made after the first freeze
+    with frozen_gc(counter):  # a second holder freezes them too, and does not thaw
+        assert counter.holders == 2 and gc.get_freeze_count() >= frozen + len(more)
+    assert counter.holders == 1 and gc.get_freeze_count() >= frozen + len(more)  # not thawed
     counter.release()
     assert counter.holders == 0 and gc.get_freeze_count() == 0
     with pytest.raises(RuntimeError, match="without a matching acquire"):

@@ -11,9 +11,11 @@ afterwards are still collected as usual, so the pauses shrink to the size of
 what the loop itself allocates.
 
 :func:`gc.freeze` is process-wide and does not nest, so :class:`GcFreeze`
-counts holders: the first :meth:`~GcFreeze.acquire` freezes, the last
-:meth:`~GcFreeze.release` unfreezes (the frozen objects go back to the oldest
-generation). A recording and a playback in one process share it safely.
+counts holders: every :meth:`~GcFreeze.acquire` freezes the heap as it is then
+(a recorder started after its rig's setup also freezes what the setup
+imported and built), and only the last :meth:`~GcFreeze.release` unfreezes
+(the frozen objects go back to the oldest generation). A recording and a
+playback in one process share it safely.
 """
 
 from __future__ import annotations
@@ -39,10 +41,9 @@ class GcFreeze:
         return self._holders
 
     def acquire(self) -> None:
-        """Freeze the objects alive now (the first holder) or count one more holder."""
+        """Freeze the objects alive now and count one more holder."""
         with self._lock:
-            if self._holders == 0:
-                gc.freeze()
+            gc.freeze()
             self._holders += 1
 
     def release(self) -> None:
