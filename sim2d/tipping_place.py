@@ -5,24 +5,26 @@ with the object, so θ_M1 reads the object's angle (both motors read 0 at the
 pick's start). With the axis a distance d above P, finger 1 (C1, on the arm's
 hinge) moves on a circle about the axis, not about the object's pivot corner,
 so the object turns at a different rate than M1 and lands where the arm's
-fingers put it, not on P (docs/sim2d-tipping.md, "Place start").
-
-The functions here give that relation from rigid-body geometry (no thesis
-equation covers it; §4.1.2 only says that with the axis on the pivot the
-object tips "with no sliding"):
+fingers put it, not on P (docs/sim2d-tipping.md, "Place start", "Pivot
+offsets"). No thesis equation covers this (§4.1.2 only says that with the
+axis on the pivot the object tips "with no sliding"); from rigid geometry:
 
 * :func:`landing`: the touchdown lowers the object, at θ_end and riding on the
   fingers (M1 alone turns, so the end-effector only translates), until its
-  pivot corner reaches the table: the M1 angle and the corner's x there;
+  pivot corner reaches the table: the M1 angle and the corner's x there.
 * :func:`finger1_angle` / :func:`theta_m1_at`: the object turned θ about that
-  corner (no slip on the table) and touching finger 1 with the face of the
-  plan's C1 (finger 1 free to slide along it): θ from θ_M1 and back.
-
-The one contact condition is that finger 1's centre h stays ``r_f`` outside
-C1's face: with the corner V at the table, n the face's inward normal in the
-object frame and q a point of the face,
-``(h − V)·R(θ)n = (q − v)·n − r_f``, v the corner in the object frame.
-Sliding breaks it: a corner that slides along the table by s moves V by s.
+  corner (no slip on the table) and touching finger 1 with C1's face (finger 1
+  free to slide along it): θ from θ_M1 and back. Finger 1's centre h stays
+  ``r_f`` outside the face: with V the corner on the table, v the corner and q
+  a point of the face (object frame), n the face's inward normal,
+  ``(h − V)·R(θ)n = (q − v)·n − r_f``. Sliding breaks it: a corner that slides
+  by s along the table moves V by s, and in a place with the axis off the
+  pivot it does slide (7–33 mm in the first tip-back, measured), so the
+  guards do not use it.
+* :func:`grasp_theta_m2`: the object's angle from θ_M2 when both fingers are
+  on their faces (the clamp of C1, C2' and the table): M2 alone sets the
+  end-effector's angle, so the object turns with it whatever the axis and the
+  corner do. :func:`offset_place_guards` puts B0 and E0 on it.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sim2d.arm_plant import TippingSimError
 from twin.arm import ArmGeometry, forward_kinematics
 from twin.fsm import Condition, Guard
 from twin.geometry import FloatArray, PlanarObject, rot2
@@ -70,7 +73,7 @@ def landing(
     object frame, less the closed ``clearance_m`` along the face normal) and is
     carried by M1 alone from ``theta_start`` in the direction ``lower_sign``
     (the place start of :func:`sim2d.tipping_scene.pick_scene`). Raises
-    ValueError if the corner does not reach the table within ``max_rad``.
+    :class:`TippingSimError` if the corner does not reach the table within ``max_rad``.
     """
     rot = rot2(theta_end)
     n1 = rot @ obj.polygon.inward_normals[face]
@@ -95,7 +98,7 @@ def landing(
             th = 0.5 * (a + b)
             return th, float((hinge(geometry, th) + rel)[0])
         a, ya = b, yb
-    raise ValueError("the pivot corner does not reach the table in the touchdown")
+    raise TippingSimError("the pivot corner does not reach the table in the touchdown")
 
 
 def finger1_angle(
@@ -181,15 +184,15 @@ def offset_place_guards(
     motor axis off the pivot (docs/sim2d-tipping.md, "Pivot offsets").
 
     * B0: θ_M2 at or below its value with the object at θ* + ``margin_rad`` in the
-      grasp of the first tip-back (:func:`grasp_theta_m2`; C1, C2' and the table clamp
-      the object all the way down, so it turns with the end-effector). The torque band
-      is dropped: in the clamp the sum reads the squeeze.
+      grasp of the first tip-back (:func:`grasp_theta_m2`). C1, C2' and the table clamp
+      the object all the way down, so it turns with the end-effector; its pivot corner
+      slides. The torque band is dropped: in the clamp the sum reads the squeeze.
     * E0: θ_M2 at or below its value with the object upright in the second tip-back's
-      grasp (the pick's A0 pose), and the object no longer leaning on finger 2: M1's
-      load (``τ_M1 = (H − base) × Σ f``, f the fingers' forces on the object) from a
-      push along C2's face normal is below ``free_nm``. Past θ* the object falls onto
-      finger 2 and, with the axis off the pivot, rides on it alone (finger 1 off its
-      face) some degrees short of the clamp's angle; the release waits for it to land.
+      grasp (the pick's A0 pose), and ``|τ_M1| ≤ free_nm``: the object leans on neither
+      finger (``τ_M1 = (H − base) × Σ f``, f the fingers' forces on the object, is
+      loaded by a lean on either). Past θ* the object falls onto finger 2 and rides on
+      it alone, some degrees short of the clamp's angle; the release waits until it
+      stands. The readings' noise is a fraction of the load, so an unloaded M1 reads 0.
     """
     plan, g = scene.plan, scene.geometry
     poly = plan.obj.polygon

@@ -450,11 +450,6 @@ def place_levels(scene: PickScene) -> tuple[float, float, float]:
     return band, star + PLACE_GATE_RAD, a1
 
 
-import os
-
-_M = float(os.environ.get("PM", "0.25"))
-
-
 def sim_place_config(scene: PickScene) -> PlaceConfig:
     """The place machine (Fig. 4.11, the pick reversed) calibrated to ``scene``.
 
@@ -472,6 +467,8 @@ def sim_place_config(scene: PickScene) -> PlaceConfig:
       moment about C1 (eq. 4.2.2's contact, scaled), θ_M1 > 0.
     * E0 (second tip-back, replacing B0's landing; not in the thesis): θ_M1 ≤ 0,
       the arm back at the pick's start angle, the object on its base.
+    * With the axis off the pivot θ_M1 is not the object's angle: B0 and E0 read it
+      from θ_M2 instead (:func:`sim2d.tipping_place.offset_place_guards`).
     * D0: the release swing reads less than a quarter of the contact level on
       M2 (eq. 4.2.6), armed after the 0.15 rad swing.
     """
@@ -483,16 +480,11 @@ def sim_place_config(scene: PickScene) -> PlaceConfig:
         cw = scene.final_regrasp == "ccw"
         contact = Condition("tau_m2", "<" if cw else ">", -lv.contact_nm if cw else lv.contact_nm)
         back = RegraspBack(contact=_g("C0", "4.2.5", contact), direction="cw" if cw else "ccw")
-    b0 = _g(
-        "B0",
-        "4.2.3",
-        Condition("tau_excess_mean", "==", 0.0, band),
-        Condition("theta_m1", "<=", gate),
-    )
+    in_band = Condition("tau_excess_mean", "==", 0.0, band)
+    b0 = _g("B0", "4.2.3", in_band, Condition("theta_m1", "<=", gate))
     landed = _g("E0", "", Condition("theta_m1", "<=", 0.0))
-    star = theta_star(scene)
-    if scene.pivot_offset_m != 0.0 and star is not None and not os.environ.get("POLD"):
-        b0, landed = offset_place_guards(scene, star, lv.balance_nm, _M)
+    if scene.pivot_offset_m != 0.0 and (star := theta_star(scene)) is not None:
+        b0, landed = offset_place_guards(scene, star, lv.balance_nm, PLACE_GATE_RAD)
     return PlaceConfig(
         d0bar=_g("D0bar", "", Condition("tau_excess", ">", -0.5 * scene.lifted_moment_nm)),
         b0=b0,
