@@ -143,6 +143,7 @@ class PickTwin:
         n = round(HISTORY_S / self.dt_s) + 1
         self._history_t: deque[float] = deque([0.0], maxlen=n)
         self._history_p: deque[tuple[float, float, float]] = deque([self._pose()], maxlen=n)
+        self._history_m: deque[tuple[MotorState, MotorState]] = deque([self._motors()], maxlen=n)
         self._truth: deque[tuple[float, ...]] = deque(maxlen=max(int(truth_size), 1))
         self._keep_truth = False
 
@@ -174,6 +175,7 @@ class PickTwin:
             t, pose = self._steps * dt, self._pose()
             self._history_t.append(t)
             self._history_p.append(pose)
+            self._history_m.append(self._motors())
             if self._keep_truth and self._steps % TRUTH_EVERY == 0:
                 p = self.plant
                 th, w, tau = p.theta, p.rates, p.filtered
@@ -181,6 +183,14 @@ class PickTwin:
                     (t, float(th[0]), float(th[1]), float(w[0]), float(w[1]),
                      float(tau[0]), float(tau[1]), *pose)
                 )  # fmt: skip
+
+    def _motors(self) -> tuple[MotorState, MotorState]:
+        p = self.plant
+        th, w, tau = p.theta, p.rates, p.filtered
+        return (
+            MotorState(float(th[0]), float(w[0]), float(tau[0]), float(tau[0]) / KT_NM_PER_A),
+            MotorState(float(th[1]), float(w[1]), float(tau[1]), float(tau[1]) / KT_NM_PER_A),
+        )
 
     def _pose(self) -> tuple[float, float, float]:
         x, y, th = self.plant.world.pose("object")
@@ -196,12 +206,24 @@ class PickTwin:
         return (time.monotonic_ns() - self.origin_ns) / 1e9
 
     def state(self, k: int, t_s: float) -> MotorState:
-        """Motor ``k``'s state at twin time ``t_s`` (advancing the twin to it)."""
+        """Motor ``k``'s state at twin time ``t_s``: the state after the last step at or
+        before ``t_s``, advancing the twin to it.
+
+        Both modules share the twin, so one module's emulator may ask for a time the
+        other's has already stepped past (its thread was held up between taking the
+        time and reading the state). It then gets the state of *its* time from the
+        history, not the twin's newer one: a reply whose angle were newer than its
+        ``system_control.time`` would be a torn sample (measured before this: angles
+        0.05-0.08 rad off their time after a 150 ms stall).
+        """
         with self._lock:
             self._advance(t_s)
-            p = self.plant
-            tau = float(p.filtered[k])
-            return MotorState(float(p.theta[k]), float(p.rates[k]), tau, tau / KT_NM_PER_A)
+            steps = math.floor(t_s / self.dt_s + 1e-9)
+            behind = self._steps - steps
+            if behind <= 0:
+                return self._motors()[k]
+            hist = self._history_m
+            return hist[max(len(hist) - 1 - behind, 0)][k]
 
     def command(self, k: int, mode: str, value: float | None, *, t_s: float) -> None:
         """Motor ``k`` switches to ``mode`` (set point ``value``) at twin time ``t_s``."""

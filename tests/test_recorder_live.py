@@ -4,6 +4,7 @@ device clocks."""
 from __future__ import annotations
 
 import io
+import json
 import logging
 import time
 from collections.abc import Iterator
@@ -77,8 +78,11 @@ def test_publish_time_maps_device_time_onto_the_host_clock(tmp_path: Path) -> No
     path = tmp_path / "clock.mcap"
     offset_ns, drift = 100_000_000_000, 1 + 200e-6
 
+    start: list[int] = []
+
     def device_stream() -> Iterator[Sample]:
         m0 = time.monotonic_ns()
+        start.append(m0)
         for i in range(400):
             time.sleep(0.001)
             d = offset_ns + round((time.monotonic_ns() - m0) * drift)
@@ -96,9 +100,18 @@ def test_publish_time_maps_device_time_onto_the_host_clock(tmp_path: Path) -> No
         time.sleep(0.01)
     rec.stop()
     msgs = _by_topic(path)["/measured/motors/m1"]
+    # when each sample was made, on the host clock: its device time mapped back exactly
+    made = [
+        rec.clock.from_monotonic_ns(start[0] + round((json.loads(m.data)["device_time_s"] * 1e9
+                                                      - offset_ns) / drift))
+        for m in msgs
+    ]  # fmt: skip
+    err = (np.array([m.publish_time for m in msgs]) - np.array(made))[20:] / 1e6
+    # the 100 s device offset and the 200 ppm are gone; what is left is the mean
+    # hand-off latency of the pairs in the fit (ms; a loaded host delays some by 10+ ms)
+    assert np.all(np.abs(err) < 5.0), (err.min(), err.max())
     lag = np.array([m.log_time - m.publish_time for m in msgs[20:]]) / 1e6
-    # the 100 s device offset is gone; what is left is thread hand-off jitter (ms)
-    assert np.all(np.abs(lag) < 5.0), (lag.min(), lag.max())
+    assert np.median(lag) < 5.0, np.median(lag)  # received soon after, as stamped
     pub = np.array([m.publish_time for m in msgs])
     assert np.all(np.diff(pub) > 0)
 
