@@ -101,6 +101,16 @@ def landing(
     raise TippingSimError("the pivot corner does not reach the table in the touchdown")
 
 
+def _face_line(
+    obj: PlanarObject, pivot_vertex: int, face: int, radius_m: float
+) -> tuple[FloatArray, float]:
+    """(n, c): the face's inward normal (object frame) and ``(q − v)·n − r_f``, the
+    distance finger 1's centre keeps along n from the corner v (module docstring)."""
+    poly = obj.polygon
+    n = poly.inward_normals[face]
+    return n, float((poly.vertices[face] - poly.vertices[pivot_vertex]) @ n) - radius_m
+
+
 def finger1_angle(
     obj: PlanarObject,
     geometry: ArmGeometry,
@@ -115,9 +125,7 @@ def finger1_angle(
     """The object's angle (rad, nearest ``ref``) turned about its corner at
     (``corner_x``, 0) and touching finger 1 at θ_M1 with ``face``; NaN if finger 1 cannot
     touch that face at any angle."""
-    poly = obj.polygon
-    n = poly.inward_normals[face]
-    c = float((poly.vertices[face] - poly.vertices[pivot_vertex]) @ n) - radius_m
+    n, c = _face_line(obj, pivot_vertex, face, radius_m)
     w = hinge(geometry, theta_m1) - np.array([corner_x, 0.0])
     rw = float(np.linalg.norm(w))
     if rw < abs(c):
@@ -142,9 +150,7 @@ def theta_m1_at(
 ) -> float:
     """θ_M1 (rad, nearest ``ref``) at which finger 1 touches ``face`` of the object turned
     θ about its corner at (``corner_x``, 0); NaN if the hinge's circle misses the face."""
-    poly = obj.polygon
-    n = poly.inward_normals[face]
-    c = float((poly.vertices[face] - poly.vertices[pivot_vertex]) @ n) - radius_m
+    n, c = _face_line(obj, pivot_vertex, face, radius_m)
     m = rot2(theta) @ n
     base = np.asarray(geometry.base, dtype=np.float64)
     k = (c - float((base - np.array([corner_x, 0.0])) @ m)) / geometry.link_a_m

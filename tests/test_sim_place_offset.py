@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -91,19 +92,23 @@ def test_tip_grasps_are_the_last_and_first_tips() -> None:
     assert tip_grasps(_box(10).plan) == ("C2'", "C2")
 
 
-def test_landing_predicts_where_the_corner_touches_the_table() -> None:
-    scene, res = _box(10), _place(10)
+def _landing(scene: PickScene, **kw: Any) -> tuple[float, float]:
     plan = scene.plan
-    th1, x = landing(
+    return landing(
         plan.obj,
         scene.geometry,
         c1_obj=scene.centres["C1"],
         theta_end=plan.theta_end,
         clearance_m=scene.clearance_m,
         theta_start=scene.place_theta[0],
-        lower_sign=-scene.lift_sign,
         **_kw(scene),
+        **kw,
     )
+
+
+def test_landing_predicts_where_the_corner_touches_the_table() -> None:
+    scene, res = _box(10), _place(10)
+    th1, x = _landing(scene, lower_sign=-scene.lift_sign)
     tr = res.trajectory
     k = int(np.argmax(~np.isnan(tr["ground.px"])))  # first table contact
     # the sim's box settles 0.5° on the fingers while it is carried: ~1° of M1 here
@@ -115,19 +120,8 @@ def test_landing_predicts_where_the_corner_touches_the_table() -> None:
 
 def test_landing_raises_if_the_corner_never_reaches_the_table() -> None:
     scene = _box(10)
-    plan = scene.plan
     with pytest.raises(TippingSimError, match="does not reach the table"):
-        landing(
-            plan.obj,
-            scene.geometry,
-            c1_obj=scene.centres["C1"],
-            theta_end=plan.theta_end,
-            clearance_m=scene.clearance_m,
-            theta_start=scene.place_theta[0],
-            lower_sign=scene.lift_sign,  # raising, not lowering
-            max_rad=0.2,
-            **_kw(scene),
-        )
+        _landing(scene, lower_sign=scene.lift_sign, max_rad=0.2)  # raising, not lowering
 
 
 @pytest.mark.parametrize("offset_mm", [0, 10])
