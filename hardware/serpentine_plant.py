@@ -144,6 +144,7 @@ class SerpentineTwin:
         self.grasps = 0
         self._history_t: deque[float] = deque(maxlen=round(HISTORY_S / self.dt_s))
         self._history_f: deque[tuple[float, ...]] = deque(maxlen=round(HISTORY_S / self.dt_s))
+        self._history_m: deque[MotorState] = deque(maxlen=round(HISTORY_S / self.dt_s))
         self._truth: deque[tuple[Any, ...]] = deque(maxlen=truth_size)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -243,6 +244,8 @@ class SerpentineTwin:
         self._history_t.append(t)
         self._history_f.append(pads)
         angle, velocity = self._motor(raw)
+        tau = float(raw.motor_torque)
+        self._history_m.append(MotorState(float(angle), float(velocity), tau, tau / KT_NM_PER_A))
         if self._steps % TRUTH_EVERY == 0:
             self._truth.append(
                 (t, angle, velocity, raw.motor_torque, pads, self._hinges(raw), raw.locked,
@@ -277,9 +280,16 @@ class SerpentineTwin:
 
     # ---- the motor ------------------------------------------------------
     def motor_state(self, t_s: float) -> MotorState:
-        """The tendon actuator at twin time ``t_s`` (advancing the twin to it)."""
+        """The tendon actuator at twin time ``t_s``: the step at or before it, advancing
+        the twin if ``t_s`` is ahead, else from the last ``HISTORY_S`` s (the ticker may
+        have stepped past the time the module's emulator took: a newer state would be
+        a reply torn from its ``system_control.time``, as ``hardware.sim_plants``)."""
         with self._lock:
             self._advance(t_s)
+            ts = self._history_t
+            if ts and t_s < ts[-1] - 1e-12:
+                k = bisect.bisect_right(ts, t_s + 1e-12) - 1
+                return self._history_m[max(k, 0)]
             angle, velocity = self._motor(self._raw)
             tau = float(self._raw.motor_torque)
         return MotorState(float(angle), float(velocity), tau, tau / KT_NM_PER_A)
