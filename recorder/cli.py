@@ -273,7 +273,8 @@ def _result(summary: Any, data: dict[str, Any], out: Path) -> CommandResult:
         + ("" if summary.finished else "; file not finished: run `twin recover`"),
     ]
     for name, s in summary.streams.items():
-        lines.append(f"  {name}: {s.written} written, {s.dropped} dropped, {s.state}")
+        late = f", {s.clock_late} late for the clock fit" if s.clock_late else ""
+        lines.append(f"  {name}: {s.written} written, {s.dropped} dropped{late}, {s.state}")
     return CommandResult(data=data, text="\n".join(lines), exit_code=0 if summary.finished else 1)
 
 

@@ -189,12 +189,15 @@ class LiveRecorder:
 
     def snapshot(self) -> dict[str, StreamStats]:
         """Live counters per stream (for a progress line)."""
-        return {
-            name: StreamStats(
-                name, st.received, st.written, st.dropped, st.errors, st.gaps, st.state
-            )
-            for name, st in self._streams.items()
-        }
+        out = {}
+        for name, st in self._streams.items():
+            fit = self._fits.get(st.device)
+            out[name] = StreamStats(
+                name, st.received, st.written, st.dropped, st.errors, st.gaps, st.state,
+                clock_late=0 if fit is None else fit.rejected,
+                clock_restarts=0 if fit is None else fit.restarts,
+            )  # fmt: skip
+        return out
 
     @property
     def file_size_bytes(self) -> int:

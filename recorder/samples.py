@@ -31,7 +31,10 @@ class RecorderError(RuntimeError):
 @dataclass(frozen=True)
 class StreamStats:
     """Counters of one stream: received, written, dropped (queue full), errors
-    (could not be written), gaps (stalls), and its state."""
+    (could not be written), gaps (stalls), and its state; for a device with a clock,
+    ``clock_late`` (samples received too late to enter its clock fit: the host was
+    held up) and ``clock_restarts`` (the fit began again: late start, clock jump) of
+    :class:`recorder.clock.DeviceClockFit`."""
 
     name: str
     received: int
@@ -40,6 +43,8 @@ class StreamStats:
     errors: int
     gaps: int
     state: str
+    clock_late: int = 0
+    clock_restarts: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -50,6 +55,8 @@ class StreamStats:
             "errors": self.errors,
             "gaps": self.gaps,
             "state": self.state,
+            "clock_late": self.clock_late,
+            "clock_restarts": self.clock_restarts,
         }
 
 

@@ -19,11 +19,11 @@ from twin.realtime import GC_FREEZE, GcFreeze, frozen_gc
 def test_the_first_holder_freezes_and_the_last_unfreezes() -> None:
     assert gc.get_freeze_count() == 0 and GC_FREEZE.holders == 0
     counter = GcFreeze()
-    keep = [[] for _ in range(1000)]  # tracked lists, alive now: frozen by the first acquire
+    keep: list[list[int]] = [[] for _ in range(1000)]  # tracked lists, alive now: frozen by the first acquire
     counter.acquire()
     frozen = gc.get_freeze_count()
     assert frozen >= len(keep)
-    more = [[] for _ in range(1000)]  # made after the first freeze
+    more: list[list[int]] = [[] for _ in range(1000)]  # made after the first freeze
     with frozen_gc(counter):  # a second holder freezes them too, and does not thaw
         assert counter.holders == 2 and gc.get_freeze_count() >= frozen + len(more)
     assert counter.holders == 1 and gc.get_freeze_count() >= frozen + len(more)  # not thawed
@@ -66,20 +66,27 @@ def test_an_exception_in_the_block_still_thaws() -> None:
     assert GC_FREEZE.holders == 0 and gc.get_freeze_count() == 0
 
 
-def test_twin_record_holds_the_freeze_while_it_records(tmp_path: Path) -> None:
-    seen: list[int] = []
-    gc.callbacks.append(lambda phase, info: seen.append(GC_FREEZE.holders))
-    try:
-        out, err = io.StringIO(), io.StringIO()
-        with redirect_stdout(out), redirect_stderr(err):
-            code = main(["record", "--synthetic", "pick", "--out", str(tmp_path / "t.mcap"),
-                         "--duration", "0.5", "--json"])  # fmt: skip
-    finally:
-        gc.callbacks.pop()
+def test_twin_record_holds_the_freeze_while_it_records(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import recorder.cli
+
+    seen: list[tuple[int, int]] = []
+    loop = recorder.cli._record_loop
+
+    def watched(*args: object, **kwargs: object) -> object:
+        seen.append((GC_FREEZE.holders, gc.get_freeze_count()))  # the command's own hold
+        return loop(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(recorder.cli, "_record_loop", watched)
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        code = main(["record", "--synthetic", "pick", "--out", str(tmp_path / "t.mcap"),
+                     "--duration", "0.5", "--json"])  # fmt: skip
     assert code == 0, err.getvalue()
     assert json.loads(out.getvalue())["finished"] is True
-    assert max(seen) >= 1  # the collections while it recorded ran over a frozen heap
-    assert GC_FREEZE.holders == 0 and gc.get_freeze_count() == 0  # and it thawed after
+    assert len(seen) == 1 and seen[0][0] == 1 and seen[0][1] > 0  # frozen while recording
+    assert GC_FREEZE.holders == 0 and gc.get_freeze_count() == 0  # and thawed after
 
 
 def test_the_live_recorder_holds_the_freeze_from_start_to_stop(tmp_path: Path) -> None:

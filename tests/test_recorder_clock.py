@@ -3,12 +3,20 @@ built on late pairs restarts, and a device clock that jumps is followed."""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from recorder import clock
 from recorder.clock import DRIFT_SPAN_NS, RESTART_AFTER_NS, DeviceClockFit
+from recorder.live import LiveRecorder, Sample
+from recorder.schemas import motor_state
+from twin.trial import TrialSpec
 
+SPEC = TrialSpec(object="box", end_effector="fingers", mu=0.5, task="pick")
 HOST0 = 1_700_000_000_000_000_000
 DEV0 = 42_000_000_000
 
@@ -21,7 +29,9 @@ def _stream(seconds: float, hz: float, seed: int) -> tuple[np.ndarray, np.ndarra
     return dev, true, true + rng.integers(0, 2_000_000, dev.size)
 
 
-def _mapped_errors(fit: DeviceClockFit, dev: np.ndarray, rx: np.ndarray, true: np.ndarray):
+def _mapped_errors(
+    fit: DeviceClockFit, dev: np.ndarray, rx: np.ndarray, true: np.ndarray
+) -> np.ndarray:
     return np.array(
         [fit.update_and_map(int(d), int(h)) - int(t) for d, h, t in zip(dev, rx, true, strict=True)]
     )
@@ -72,3 +82,25 @@ def test_the_slope_is_fitted_only_over_a_long_span() -> None:
         seen.append((int(d) - DEV0, fit.drift))
     assert all(dr == 1.0 for span, dr in seen if span < DRIFT_SPAN_NS)
     assert abs(seen[-1][1] - (1 + 100e-6)) < 50e-6  # 100 ppm, from 12 s of 0-2 ms jitter
+
+
+def test_the_recording_counts_the_samples_kept_out_of_the_clock_fit(tmp_path: Path) -> None:
+    def device_stream() -> Iterator[Sample]:
+        m0 = time.monotonic_ns()
+        for i in range(300):
+            time.sleep(0.001)
+            d = time.monotonic_ns() - m0  # the device's reading, on its own clock
+            if i in (150, 220):
+                time.sleep(0.06)  # held up 60 ms between the reading and its arrival
+            payload = motor_state("m1", angle_rad=float(i), device_time_s=d / 1e9)
+            yield Sample("/measured/motors/m1", "twin.MotorState", payload, d)
+
+    rec = LiveRecorder(tmp_path / "late.mcap", spec=SPEC)
+    rec.add_stream("m1", device_stream(), device="m1")
+    rec.start()
+    while rec.snapshot()["m1"].state == "running":
+        time.sleep(0.01)
+    summary = rec.stop()
+    stats = summary.streams["m1"]
+    assert stats.written == 300 and stats.clock_late >= 2 and stats.clock_restarts == 0
+    assert summary.to_dict()["streams"]["m1"]["clock_late"] == stats.clock_late
