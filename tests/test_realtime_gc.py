@@ -19,7 +19,7 @@ from twin.realtime import GC_FREEZE, GcFreeze, frozen_gc
 def test_the_first_holder_freezes_and_the_last_unfreezes() -> None:
     assert gc.get_freeze_count() == 0 and GC_FREEZE.holders == 0
     counter = GcFreeze()
-    keep: list[list[int]] = [[] for _ in range(1000)]  # tracked lists, alive now: frozen by the first acquire
+    keep: list[list[int]] = [[] for _ in range(1000)]  # tracked, alive: frozen by the acquire
     counter.acquire()
     frozen = gc.get_freeze_count()
     assert frozen >= len(keep)
