@@ -18,6 +18,13 @@ Matching rules — why no corrupted or misattributed value can come out:
   up and nothing is asked for one more timeout: what still arrives then
   (``late_replies``) answers a request given up on and is discarded, so it
   cannot pass for the answer to a newer request of the same entry.
+
+One pass goes out in one write: a pass starts only when the window has room
+for all its gets (with ``window`` < the polled fields, as many as fit). A pass
+split across writes — its ``time`` get sent, the rest only after replies freed
+the window — mixes instants when the host is held up in between: measured in
+the emulated pick under a 150 ms stall, an angle 85 ms newer than its sample's
+``system_control.time`` (0.025 rad off).
 """
 
 from __future__ import annotations
@@ -154,6 +161,8 @@ class PollPipeline:
         while len(outstanding) < self.window:
             p = self._pass
             if p is None:
+                if self.window - len(outstanding) < min(len(self.entries), self.window):
+                    break  # a pass goes out in one write, or its values are not one instant
                 if self.rate_hz is not None:
                     if now < self._next_pass_ns:
                         break

@@ -471,3 +471,33 @@ def test_cli_bad_scenario_is_one_line(cli: object) -> None:
     code, _, err = cli("emulate", "iq", "--scenario", "juggle")  # type: ignore[operator]
     assert code == 2
     assert err.strip().count("\n") == 0 and "invalid choice: 'juggle'" in err
+
+
+def test_a_pass_goes_out_in_one_write() -> None:
+    """A pass split across writes would mix instants when the host is held up between
+    them (docs/hardware-iq.md, "Samples"): with room for one pass and a bit, one pass
+    is written; the rest of the window waits until a whole pass fits."""
+    pipe = PollPipeline(
+        name="m1",
+        module_id=0,
+        poll=("time", "angle", "velocity"),
+        window=5,
+        rate_hz=None,
+        reply_timeout_ns=10_000_000,
+    )
+    tm, a, v = pipe.entries
+    first = iq.parse_frames(pipe.frames(0))
+    assert [m.key for m in first] == [tm.key, a.key, v.key]  # not 5: no half pass
+    assert pipe.frames(0) == b""  # 2 free slots: too few for the next pass
+    assert pipe.feed(iq.reply_frame(tm, 1.0), 1) == []  # 3 free slots now
+    second = iq.parse_frames(pipe.frames(1))
+    assert [m.key for m in second] == [tm.key, a.key, v.key]  # the whole next pass
+    narrow = PollPipeline(
+        name="m1",
+        module_id=0,
+        poll=("time", "angle", "velocity"),
+        window=2,
+        rate_hz=None,
+        reply_timeout_ns=10_000_000,
+    )  # a window narrower than a pass still polls, as many gets as fit
+    assert len(iq.parse_frames(narrow.frames(0))) == 2
