@@ -477,14 +477,12 @@ def test_a_pass_goes_out_in_one_write() -> None:
     """A pass split across writes would mix instants when the host is held up between
     them (docs/hardware-iq.md, "Samples"): with room for one pass and a bit, one pass
     is written; the rest of the window waits until a whole pass fits."""
-    pipe = PollPipeline(
-        name="m1",
-        module_id=0,
-        poll=("time", "angle", "velocity"),
-        window=5,
-        rate_hz=None,
-        reply_timeout_ns=10_000_000,
-    )
+
+    def pipeline(window: int) -> PollPipeline:
+        return PollPipeline(name="m1", module_id=0, poll=("time", "angle", "velocity"),
+                            window=window, rate_hz=None, reply_timeout_ns=10_000_000)  # fmt: skip
+
+    pipe = pipeline(5)
     tm, a, v = pipe.entries
     first = iq.parse_frames(pipe.frames(0))
     assert [m.key for m in first] == [tm.key, a.key, v.key]  # not 5: no half pass
@@ -492,12 +490,5 @@ def test_a_pass_goes_out_in_one_write() -> None:
     assert pipe.feed(iq.reply_frame(tm, 1.0), 1) == []  # 3 free slots now
     second = iq.parse_frames(pipe.frames(1))
     assert [m.key for m in second] == [tm.key, a.key, v.key]  # the whole next pass
-    narrow = PollPipeline(
-        name="m1",
-        module_id=0,
-        poll=("time", "angle", "velocity"),
-        window=2,
-        rate_hz=None,
-        reply_timeout_ns=10_000_000,
-    )  # a window narrower than a pass still polls, as many gets as fit
+    narrow = pipeline(2)  # a window narrower than a pass still polls, as many gets as fit
     assert len(iq.parse_frames(narrow.frames(0))) == 2
