@@ -34,7 +34,7 @@ import numpy as np
 
 import recorder.clock
 from hardware.iq_plant import MotorState
-from hardware.sim_plants import PickTwin
+from hardware.sim_plants import KT_NM_PER_A, PickTwin
 from recorder.reader import TrialFile
 from twin.cli import main as twin_main
 
@@ -44,7 +44,8 @@ STALLS_S = (1.0, 1.7, 2.4, 3.1)
 def _newest_state(self: PickTwin, k: int, t_s: float) -> MotorState:
     with self._lock:
         self._advance(t_s)
-        return self._motors()[k]
+        m = self._motors()  # the newest state, whatever time was asked for
+    return MotorState(m[k], m[2 + k], m[4 + k], m[4 + k] / KT_NM_PER_A)
 
 
 @contextlib.contextmanager

@@ -29,8 +29,9 @@ All units SI: rad, rad/s, N·m, A, V, s.
 
 from __future__ import annotations
 
+import bisect
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -54,6 +55,20 @@ class MotorState:
     velocity_rad_s: float
     torque_nm: float
     current_a: float
+
+
+def past_step(times: Sequence[float], t_s: float) -> int | None:
+    """Index in ``times`` (a twin's step times, ascending) of the last step at or before
+    ``t_s``; None when ``t_s`` is at or after the newest step (the twin's present state
+    answers), 0 when it is older than the history kept.
+
+    The emulated rigs' twins answer a read for a time they have stepped past from
+    their history, so a reply carries the state of its own time
+    (docs/recording-devices.md, "Torn samples").
+    """
+    if not times or t_s >= times[-1] - 1e-12:
+        return None
+    return max(bisect.bisect_right(times, t_s + 1e-12) - 1, 0)
 
 
 class MotorPlant(Protocol):

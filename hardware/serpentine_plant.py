@@ -39,7 +39,6 @@ each facade is told its emulator's clock origin so all read one shared time.
 
 from __future__ import annotations
 
-import bisect
 import math
 import threading
 import time
@@ -50,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from hardware.iq_plant import MODES, MotorState, PlantError
+from hardware.iq_plant import MODES, MotorState, PlantError, past_step
 from hardware.ir_sources import ClockedForceSource
 from hardware.sources import Record
 from sim2d.serpentine import (
@@ -286,10 +285,9 @@ class SerpentineTwin:
         a reply torn from its ``system_control.time``, as ``hardware.sim_plants``)."""
         with self._lock:
             self._advance(t_s)
-            ts = self._history_t
-            if ts and t_s < ts[-1] - 1e-12:
-                k = bisect.bisect_right(ts, t_s + 1e-12) - 1
-                return self._history_m[max(k, 0)]
+            k = past_step(self._history_t, t_s)
+            if k is not None:
+                return self._history_m[k]
             angle, velocity = self._motor(self._raw)
             tau = float(self._raw.motor_torque)
         return MotorState(float(angle), float(velocity), tau, tau / KT_NM_PER_A)
@@ -325,11 +323,8 @@ class SerpentineTwin:
         (advancing the twin if ``t_s`` is ahead; the last ``HISTORY_S`` s otherwise)."""
         with self._lock:
             self._advance(t_s)
-            ts = self._history_t
-            if not ts or t_s >= ts[-1]:
-                return tuple(self._raw.pad_forces)
-            k = bisect.bisect_right(ts, t_s + 1e-12) - 1
-            return self._history_f[max(k, 0)]
+            k = past_step(self._history_t, t_s)
+            return tuple(self._raw.pad_forces) if k is None else self._history_f[k]
 
     def forces_at_monotonic(self, t_mono_s: float) -> tuple[float, ...]:
         """:meth:`pad_forces` at host time ``t_mono_s`` (``time.monotonic()``)."""

@@ -43,7 +43,7 @@ from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from hardware.iq_plant import MODES, MotorState, PlantError
+from hardware.iq_plant import MODES, MotorState, PlantError, past_step
 from hardware.sources import Record
 from sim2d.arm_plant import ArmPlant
 from sim2d.tipping_scene import PickScene, pick_scene, sim_pick_config
@@ -143,7 +143,7 @@ class PickTwin:
         n = round(HISTORY_S / self.dt_s) + 1
         self._history_t: deque[float] = deque([0.0], maxlen=n)
         self._history_p: deque[tuple[float, float, float]] = deque([self._pose()], maxlen=n)
-        self._history_m: deque[tuple[MotorState, MotorState]] = deque([self._motors()], maxlen=n)
+        self._history_m: deque[tuple[float, ...]] = deque([self._motors()], maxlen=n)
         self._truth: deque[tuple[float, ...]] = deque(maxlen=max(int(truth_size), 1))
         self._keep_truth = False
 
@@ -175,22 +175,17 @@ class PickTwin:
             t, pose = self._steps * dt, self._pose()
             self._history_t.append(t)
             self._history_p.append(pose)
-            self._history_m.append(self._motors())
+            motors = self._motors()
+            self._history_m.append(motors)
             if self._keep_truth and self._steps % TRUTH_EVERY == 0:
-                p = self.plant
-                th, w, tau = p.theta, p.rates, p.filtered
-                self._truth.append(
-                    (t, float(th[0]), float(th[1]), float(w[0]), float(w[1]),
-                     float(tau[0]), float(tau[1]), *pose)
-                )  # fmt: skip
+                self._truth.append((t, *motors, *pose))
 
-    def _motors(self) -> tuple[MotorState, MotorState]:
+    def _motors(self) -> tuple[float, float, float, float, float, float]:
+        """(θ1, θ2, ω1, ω2, τ1, τ2) now: rad, rad/s, N·m through the module's filter."""
         p = self.plant
         th, w, tau = p.theta, p.rates, p.filtered
-        return (
-            MotorState(float(th[0]), float(w[0]), float(tau[0]), float(tau[0]) / KT_NM_PER_A),
-            MotorState(float(th[1]), float(w[1]), float(tau[1]), float(tau[1]) / KT_NM_PER_A),
-        )
+        return (float(th[0]), float(th[1]), float(w[0]), float(w[1]),
+                float(tau[0]), float(tau[1]))  # fmt: skip
 
     def _pose(self) -> tuple[float, float, float]:
         x, y, th = self.plant.world.pose("object")
@@ -218,12 +213,10 @@ class PickTwin:
         """
         with self._lock:
             self._advance(t_s)
-            steps = math.floor(t_s / self.dt_s + 1e-9)
-            behind = self._steps - steps
-            if behind <= 0:
-                return self._motors()[k]
-            hist = self._history_m
-            return hist[max(len(hist) - 1 - behind, 0)][k]
+            i = past_step(self._history_t, t_s)
+            m = self._motors() if i is None else self._history_m[i]
+        tau = m[4 + k]
+        return MotorState(m[k], m[2 + k], tau, tau / KT_NM_PER_A)
 
     def command(self, k: int, mode: str, value: float | None, *, t_s: float) -> None:
         """Motor ``k`` switches to ``mode`` (set point ``value``) at twin time ``t_s``."""
